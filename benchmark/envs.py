@@ -6,7 +6,7 @@ Registered when :mod:`benchmark` is imported::
     env = gymnasium.make("assembly2d/Assemble-v0", furniture="chair_ivar_0668",
                          assets="../shared/assets/ikea-furniture", reward="oracle3d")
 
-The attach semantics are the dataset's (:class:`builder.assembly.AssemblySpace`):
+The attach semantics are the dataset's (:class:`builder.space.MemoizedSpace`):
 the same attach options, snapping to target slots, interchangeable parts,
 interpenetration test and state identity, so an episode's states are dataset states
 (``info["state_id"]`` is the dataset's state id for the same geometry).
@@ -23,8 +23,11 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from builder import assembly, geometry
+from builder import geometry
 from builder.errors import Assembly2DError, ConfigError
+from builder.loading import load_furniture
+from builder.space import MemoizedSpace
+from builder.states import CORRECT, AssemblyNode, AssemblyState, Attach, EnumerationConfig
 
 ENV_ID = "assembly2d/Assemble-v0"
 #: Node features of the graph observation (columns of ``obs["nodes"]``).
@@ -79,214 +82,11 @@ class ActionSpec:
         }
 
 
-class _Space(assembly.AssemblySpace):
-    """:class:`builder.assembly.AssemblySpace` with its two geometric tests memoized by
-    relative pose.
-
-    Both depend only on the pose of one part relative to the other (surface deviation
-    between two placements of a group; penetration of one part into another), and an
-    episode keeps producing new absolute poses whose relative poses recur (a part
-    attached the same way to a part placed somewhere new). Relative poses are keyed
-    at 1e-6 of the furniture size (and 1e-6 in rotation), far below the 1 % tolerances
-    the tests are compared with, so the answers are the dataset's.
-    """
-
-    def __init__(self, f, cfg):
-        self._rel_dev: dict = {}
-        self._rel_deep: dict = {}
-        self._boxes: dict = {}
-        self._balls: dict = {}
-        self._quantum = 1e-6 * f.extent
-        self._poses: dict = {}
-        self._grids: dict = {}
-        super().__init__(f, cfg)
-        # bounding balls of the probes and tolerance-shrunk boxes, for a vectorized
-        # pre-test of many placements against one part (see clear_of)
-        for p in f.parts:
-            self._box(p.index)
-            self._ball(p.index)
-        lo = np.stack([self._boxes[i][0] for i in range(f.n_parts)])
-        hi = np.stack([self._boxes[i][1] for i in range(f.n_parts)])
-        self._bc, self._bh = (lo + hi) / 2.0, (hi - lo) / 2.0  # may be < 0: an empty box
-        plo = np.stack([self.probe[i].min(axis=0) for i in range(f.n_parts)])
-        phi = np.stack([self.probe[i].max(axis=0) for i in range(f.n_parts)])
-        self._pc, self._ph = (plo + phi) / 2.0, (phi - plo) / 2.0
-
-    def collides(self, a, ga, pa, b, gb, pb) -> bool:
-        """As :meth:`AssemblySpace.collides`, with memoized part poses."""
-        key = (ga, pa, gb, pb) if (ga, pa) <= (gb, pb) else (gb, pb, ga, pa)
-        hit = self._collide.get(key)
-        if hit is None:
-            pose_a, pose_b = self.pose(a, ga, pa), self.pose(b, gb, pb)
-            hit = self._penetrates(b, pose_b, a, pose_a) or self._penetrates(a, pose_a, b, pose_b)
-            self._collide[key] = hit
-        return hit
-
-    def _placement_id(self, g: int, rep_pose: np.ndarray) -> int:
-        """As :meth:`AssemblySpace._placement_id` (the lowest-numbered equal placement, else
-        a new one), with the signature candidates found in a grid of centroids (cells of
-        the tolerance) instead of a scan over every placement, which grows all episode."""
-        grid, sigs = self._grid(g)
-        sig = self._signature(g, rep_pose)
-        tol = self.same_tol
-        cell = np.floor(sig[:3] / tol).astype(np.int64)
-        near = []
-        for c in (cell + _NEIGHBOURS).tolist():
-            hit = grid.get(tuple(c))
-            if hit:
-                near += hit
-        sigma = float(np.sqrt(self.f.parts[self.rep_of[g]].moments[1].max()))
-        for k in sorted(near):
-            other = sigs[k]
-            if (np.linalg.norm(other[:3] - sig[:3]) <= tol
-                    and np.linalg.norm(other[3:] - sig[3:]) <= 3.0 * tol * sigma
-                    and self.deviation(g, rep_pose, self.placements[g][k]) <= tol):
-                return int(k)
-        self.placements[g].append(rep_pose)
-        k = len(self.placements[g]) - 1
-        sigs.append(sig)
-        grid.setdefault(tuple(cell.tolist()), []).append(k)
-        return k
-
-    def _grid(self, g: int):
-        hit = self._grids.get(g)
-        if hit is None:  # the slots, on first use
-            grid: dict = {}
-            sigs = [self._signature(g, q) for q in self.placements[g]]
-            for k, sig in enumerate(sigs):
-                cell = tuple(np.floor(sig[:3] / self.same_tol).astype(np.int64).tolist())
-                grid.setdefault(cell, []).append(k)
-            hit = self._grids[g] = (grid, sigs)
-        return hit
-
-    def pose(self, part: int, g: int, pid: int) -> np.ndarray:
-        """:meth:`part_pose`, memoized (placements never change once registered)."""
-        key = (part, g, pid)
-        hit = self._poses.get(key)
-        if hit is None:
-            hit = self._poses[key] = self.part_pose(part, g, pid)
-        return hit
-
-    def clear_of(self, parts, poses: np.ndarray, fixed: int, pose_f: np.ndarray) -> np.ndarray:
-        """``(k,) bool``: placements that certainly do not interpenetrate ``fixed``.
-
-        True where, both ways, the moving part's probe box (the box around its probe
-        points) is separated from the other part's tolerance-shrunk box (a separating
-        axis test); then :meth:`collides` finds no probe point in the box either way
-        and answers False. The others need :meth:`collides`.
-
-        Parameters
-        ----------
-        parts : (k,) int
-        poses : (k, 4, 4) float64
-        fixed : int
-        pose_f : (4, 4) float64
-        """
-        parts = np.asarray(parts, dtype=np.int64)
-        inv_f = geometry.invert(pose_f)
-        rel1 = np.einsum("ij,kjl->kil", inv_f, poses)  # part k in the fixed frame
-        rel2 = np.linalg.inv(rel1)  # the fixed part in part k's frame
-        far1 = _separated(self._bc[fixed], self._bh[fixed], rel1, self._pc[parts],
-                          self._ph[parts])
-        far2 = _separated(self._bc[parts], self._bh[parts], rel2, self._pc[fixed][None],
-                          self._ph[fixed][None])
-        return far1 & far2
-
-    def _box(self, part: int):
-        box = self._boxes.get(part)
-        if box is None:
-            v = self.f.parts[part].vertices
-            box = self._boxes[part] = (v.min(axis=0) + self.pen_tol, v.max(axis=0) - self.pen_tol)
-        return box
-
-    def _ball(self, part: int):
-        ball = self._balls.get(part)
-        if ball is None:
-            pr = self.probe[part]
-            c = (pr.min(axis=0) + pr.max(axis=0)) / 2.0
-            ball = self._balls[part] = (c, float(np.linalg.norm(pr - c, axis=1).max()))
-        return ball
-
-    def _rel_key(self, rel: np.ndarray) -> bytes:
-        q = np.empty(12)
-        q[:9] = rel[:3, :3].ravel() * 1e6
-        q[9:] = rel[:3, 3] / self._quantum
-        return np.round(q).astype(np.int64).tobytes()
-
-    def deviation(self, g, rep_pose_a, rep_pose_b) -> float:
-        rel = geometry.invert(rep_pose_b) @ rep_pose_a
-        key = (g, self._rel_key(rel))
-        hit = self._rel_dev.get(key)
-        if hit is None:
-            hit = self._rel_dev[key] = super().deviation(g, rep_pose_a, rep_pose_b)
-        return hit
-
-    def _deep_fraction(self, moving, pose_m, fixed, pose_f) -> float:
-        """As :meth:`AssemblySpace._deep_fraction`, with the fixed part's box cached and
-        a bounding-sphere test first (no probe point can be in the box: 0, exactly as
-        the box filter would find)."""
-        rel = geometry.invert(pose_f) @ pose_m
-        key = (moving, fixed, self._rel_key(rel))
-        hit = self._rel_deep.get(key)
-        if hit is not None:
-            return hit
-        lo, hi = self._box(fixed)
-        ball = self._ball(moving)
-        centre = rel[:3, :3] @ ball[0] + rel[:3, 3]
-        gap = np.maximum(lo - centre, 0.0) + np.maximum(centre - hi, 0.0)
-        if float(np.linalg.norm(gap)) > ball[1]:
-            hit = 0.0
-        else:
-            pts = geometry.transform_points(rel, self.probe[moving])
-            near = np.all((pts > lo) & (pts < hi), axis=1)
-            if not near.any():
-                hit = 0.0
-            else:
-                depth = self.queries[fixed].penetration(pts[near])
-                hit = float((depth > self.pen_tol).sum() / len(pts))
-        self._rel_deep[key] = hit
-        return hit
-
-
-#: The 27 grid cells around (and including) a cell.
-_NEIGHBOURS = np.array(list(np.ndindex(3, 3, 3)), dtype=np.int64) - 1
-
-
-def _separated(ca, ha, rel, cb, hb) -> np.ndarray:
-    """``(k,) bool``: boxes A (axis-aligned, centre ``ca (3,)`` or ``(k, 3)``, half sizes
-    ``ha``) and B_k (centre ``cb``, half sizes ``hb`` in its own frame, posed by
-    ``rel (k, 4, 4)`` in A's frame) are disjoint by the separating-axis test
-    (Gottschalk's 15 axes). An empty A (a half size < 0) is disjoint from everything.
-    """
-    r = rel[:, :3, :3]
-    t = np.einsum("kij,kj->ki", r, np.broadcast_to(cb, (len(r), 3))) + rel[:, :3, 3] - ca
-    ha = np.broadcast_to(ha, t.shape)
-    hb = np.broadcast_to(hb, t.shape)
-    ar = np.abs(r) + 1e-9  # slack: parallel edges must not separate by round-off
-    sep = np.any(ha < 0, axis=1)
-    # A's axes, then B's
-    sep |= np.any(np.abs(t) > ha + np.einsum("kij,kj->ki", ar, hb), axis=1)
-    tb = np.einsum("kij,ki->kj", r, t)
-    sep |= np.any(np.abs(tb) > np.einsum("kij,ki->kj", ar, ha) + hb, axis=1)
-    # the nine edge-edge axes A_i x B_j
-    for i in range(3):
-        i1, i2 = (i + 1) % 3, (i + 2) % 3
-        for j in range(3):
-            j1, j2 = (j + 1) % 3, (j + 2) % 3
-            lhs = np.abs(t[:, i2] * r[:, i1, j] - t[:, i1] * r[:, i2, j])
-            rhs = (ha[:, i1] * ar[:, i2, j] + ha[:, i2] * ar[:, i1, j]
-                   + hb[:, j1] * ar[:, i, j2] + hb[:, j2] * ar[:, i, j1])
-            sep |= lhs > rhs
-    return sep
-
-
 def load(furniture, assets=None):
     """A :class:`builder.furniture.Furniture` from an id (IKEA assets, or procedural such as
     ``table_proc_0001``, which needs none) or as given."""
     if isinstance(furniture, str):
-        from builder.cli import load_furniture
-
-        return load_furniture(furniture, None if assets is None else str(assets))
+        return load_furniture(furniture, assets)
     if not hasattr(furniture, "parts") or not hasattr(furniture, "groups"):
         raise ConfigError(f"furniture must be an id or a Furniture, got {furniture!r}")
     return furniture
@@ -447,7 +247,7 @@ class AssembleEnv(gym.Env):
         self.max_steps = int(max_steps) if max_steps is not None else 2 * (f.n_parts - 1)
         if self.max_steps < 1:
             raise ConfigError(f"max_steps must be at least 1, got {max_steps}")
-        self.space = _Space(f, assembly.EnumerationConfig())
+        self.space = MemoizedSpace(f, EnumerationConfig())
         self.goal = goal_drawing(f, self.goal_azimuth, self.goal_size)
         self.reward_name = reward
         self.reward_kwargs = dict(reward_kwargs or {})
@@ -496,9 +296,9 @@ class AssembleEnv(gym.Env):
 
         seed_part = f.seed
         g_seed = int(self.space.group_of[seed_part])
-        start = assembly.AssemblyNode((None,) * f.n_parts, (assembly.CORRECT,) * f.n_parts, ())
+        start = AssemblyNode((None,) * f.n_parts, (CORRECT,) * f.n_parts, ())
         self._start = start.with_part(seed_part, g_seed, self.space.own_slot[seed_part],
-                                      assembly.CORRECT, None)
+                                      CORRECT, None)
         self._start_valid: dict | None = None
         self._node = None
 
@@ -647,7 +447,7 @@ class AssembleEnv(gym.Env):
         spec = self.actions[i]
         who, gb, pid, slot, fam = self._valid[i]
         opt = self._opt_of[i]
-        step = assembly.Attach(spec.to, opt[0], who, opt[1], float(opt[2]), fam)
+        step = Attach(spec.to, opt[0], who, opt[1], float(opt[2]), fam)
         node = self._node.with_part(who, gb, pid, fam, step)
         self._node = node
         self._occupied.add((gb, pid))
@@ -691,7 +491,7 @@ class AssembleEnv(gym.Env):
         return np.array(sorted(self._valid), np.int64)
 
     @property
-    def state(self) -> assembly.AssemblyState:
+    def state(self) -> AssemblyState:
         """The current state, as the dataset represents it."""
         return self._state
 

@@ -1,6 +1,6 @@
 """Reward providers of the assembly environment: ``oracle3d`` and ``learned2d``.
 
-A provider scores an assembly state (:class:`builder.assembly.AssemblyState`) with a
+A provider scores an assembly state (:class:`builder.states.AssemblyState`) with a
 *potential* ``phi(s)``; the environment's reward for a valid step ``s -> s'`` is::
 
     r = phi(s') - phi(s)  +  bonus * phi(s') * [every part of s' is placed]

@@ -109,13 +109,14 @@ def bench_enumerate(furniture: Sequence, progress: Callable[[str], None] | None 
     Returns ``enumerate_s_median``, ``enumerate_s_max``, ``enumerate_slowest`` and
     ``enumerate_per_furniture`` (id -> seconds, states found, states kept).
     """
-    from builder import assembly, versions
+    from builder import versions
+    from builder.states import enumerate_states
 
     cfg = versions.resolve(1).enumeration
     per: dict[str, dict] = {}
     for f in furniture:
         t0 = time.perf_counter()
-        e = assembly.enumerate_states(f, cfg)
+        e = enumerate_states(f, cfg)
         dt = time.perf_counter() - t0
         per[f.id] = {
             "seconds": round(dt, 3),
@@ -135,12 +136,13 @@ def bench_enumerate(furniture: Sequence, progress: Callable[[str], None] | None 
 
 def bench_points(furniture: Sequence, progress: Callable[[str], None] | None = None) -> dict:
     """Point-cloud sampling throughput (2048 points with normals per state)."""
-    from builder import assembly, pointcloud
+    from builder import pointcloud
     from builder.geometry import rng_for
+    from builder.states import correct_state
 
     times = []
     for f in furniture:
-        state = assembly.correct_state(f, range(f.n_parts))
+        state = correct_state(f, range(f.n_parts))
         for k in range(20):
             t0 = time.perf_counter()
             pointcloud.sample_state(f, state, 2048, rng=rng_for("bench", f.id, k))

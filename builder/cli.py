@@ -12,6 +12,7 @@ import json
 import sys
 
 from builder.errors import run_cli
+from builder.loading import load_furniture
 
 
 def _add_assets(p: argparse.ArgumentParser) -> None:
@@ -21,17 +22,6 @@ def _add_assets(p: argparse.ArgumentParser) -> None:
         default=None,
         help="folder of IKEA-env furniture XML+STL (default: $ASSEMBLY2D_ASSETS, then the cache)",
     )
-
-
-def load_furniture(furniture_id: str, assets: str | None = None):
-    """A furniture by id: procedural (``table_proc_0007``) or from the IKEA assets."""
-    from builder import assets as assets_mod
-    from builder import ikea, procedural
-
-    if procedural.parse_id(furniture_id) is not None:
-        return procedural.load(furniture_id)
-
-    return ikea.load(assets_mod.xml_path(furniture_id, assets), furniture_id)
 
 
 # ----------------------------------------------------------------------- commands
@@ -47,14 +37,14 @@ def _cmd_assets(args) -> int:
 
 
 def _cmd_inspect(args) -> int:
-    from builder import inspect as inspect_mod
+    from builder import describe
 
     f = load_furniture(args.furniture, args.assets)
-    report = inspect_mod.report(f)
+    report = describe.report(f)
     if args.json:
         print(json.dumps(report, sort_keys=True))
     else:
-        inspect_mod.print_report(report)
+        describe.print_report(report)
     return 0
 
 
@@ -94,13 +84,9 @@ def _cmd_procedural(args) -> int:
 # ------------------------------------------------------- views: render, sheet, bench
 def _find_state(furniture, state_id: str):
     """The enumerated state of a furniture with id ``state_id``."""
-    from builder import assembly
-    from builder.errors import ConfigError, UnknownNameError
-
-    enumerate_states = getattr(assembly, "enumerate_states", None)
-    if enumerate_states is None:
-        raise ConfigError("--state needs builder.assembly.enumerate_states, not in this build")
     from builder import versions
+    from builder.errors import UnknownNameError
+    from builder.states import enumerate_states
 
     states = enumerate_states(furniture, versions.resolve(1).enumeration).states
     for s in states:
@@ -122,18 +108,15 @@ def _cmd_render(args) -> int:
 
 
 def _sheet_states(furniture, n_negatives: int = 3):
-    """The complete state and a few negatives, chosen deterministically; [] without enumeration."""
-    from builder import assembly
+    """The complete state and a few negatives, chosen deterministically."""
+    from builder.states import COMPLETE, INCOMPLETE, MISASSEMBLED, enumerate_states
 
-    enumerate_states = getattr(assembly, "enumerate_states", None)
-    if enumerate_states is None:
-        return []
     states = sorted(enumerate_states(furniture).states, key=lambda s: s.id)
-    complete = [s for s in states if s.kind == assembly.COMPLETE][:1]
+    complete = [s for s in states if s.kind == COMPLETE][:1]
     incomplete = sorted(
-        (s for s in states if s.kind == assembly.INCOMPLETE), key=lambda s: (-s.n_placed, s.id)
+        (s for s in states if s.kind == INCOMPLETE), key=lambda s: (-s.n_placed, s.id)
     )[:1]
-    mis = [s for s in states if s.kind == assembly.MISASSEMBLED]
+    mis = [s for s in states if s.kind == MISASSEMBLED]
     step = max(1, len(mis) // max(1, n_negatives - len(incomplete)))
     return complete + incomplete + mis[::step][: n_negatives - len(incomplete)]
 

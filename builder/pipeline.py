@@ -24,8 +24,9 @@ import pyarrow.parquet as pq
 
 import builder
 from builder import schema
-from builder.errors import Assembly2DError, AssetError, ConfigError, DatasetError
+from builder.errors import Assembly2DError, ConfigError, DatasetError
 from builder.geometry import rng_for
+from builder.loading import load_furniture
 from builder.store import TMP_PREFIX, atomic_write_bytes, atomic_write_text, sha256_file
 from builder.versions import FurnitureSpec, VersionConfig
 
@@ -57,27 +58,6 @@ def check_out_dir(out: Path) -> None:
             )
 
 
-def load_spec(spec: FurnitureSpec, assets: str | None, seed: int = 0):
-    """The Furniture of a spec; IKEA sources are checked against the pinned hashes."""
-    if spec.source == "procedural":
-        from builder import procedural
-
-        return procedural.load(spec.id, seed=seed)
-    from builder import assets as assets_mod
-    from builder import ikea
-
-    f = ikea.load(assets_mod.xml_path(spec.id, assets), spec.id)
-    pinned = assets_mod.pinned_files()
-    for name, digest in sorted(f.source_files.items()):
-        want = pinned.get(name)
-        if want is not None and want != digest:
-            raise AssetError(
-                f"{Path(f.source).parent / name}: checksum mismatch (expected sha256 {want}, "
-                f"got {digest}); this is not the pinned upstream file"
-            )
-    return f
-
-
 def cloud_stats(points: np.ndarray) -> tuple[float, float]:
     """Trivial statistics a model could game: bbox diagonal and RMS spread."""
     p = points.astype(np.float64)
@@ -89,13 +69,14 @@ def cloud_stats(points: np.ndarray) -> tuple[float, float]:
 # -------------------------------------------------------------------------- unit
 def run_unit(spec: FurnitureSpec, shard: str, cfg: VersionConfig, root: str, assets) -> dict:
     """Build every file of one furniture and return its completion record."""
-    from builder import assembly, camera, pointcloud, render, sequence, usd
+    from builder import camera, pointcloud, render, sequence, usd
+    from builder.states import assembly_order, enumerate_states
 
     root = Path(root)
-    f = load_spec(spec, assets, cfg.seed)
+    f = load_furniture(spec.id, assets, seed=cfg.seed, verify_pinned=True)
     if f.cls != spec.cls:
         raise ConfigError(f"furniture {spec.id!r}: class {f.cls!r}, config says {spec.cls!r}")
-    e = assembly.enumerate_states(f, cfg.enumeration_for(spec))
+    e = enumerate_states(f, cfg.enumeration_for(spec))
     files: list[Path] = []
 
     # point clouds: one shard per furniture
@@ -138,7 +119,7 @@ def run_unit(spec: FurnitureSpec, shard: str, cfg: VersionConfig, root: str, ass
         drawing = png if drawing is None else drawing
 
     # MCAP: the correct assembly order, step by step
-    order = assembly.assembly_order(f, e.complete)
+    order = assembly_order(f, e.complete)
     seq_clouds = [
         clouds.get(s.id)
         or pointcloud.sample_state(f, s, cfg.n_points, rng=rng_for(cfg.seed, s.id, "points"))

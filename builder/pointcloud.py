@@ -48,7 +48,7 @@ def sample_state(furniture, state, n: int = N_POINTS, rng: np.random.Generator |
     Parameters
     ----------
     furniture : builder.furniture.Furniture
-    state : builder.assembly.AssemblyState
+    state : builder.states.AssemblyState
     n : int
         Number of points.
     rng : numpy.random.Generator

@@ -341,7 +341,7 @@ def write_sequence(
     ----------
     path : path-like
     furniture : builder.furniture.Furniture
-    steps : sequence of builder.assembly.AssemblyState
+    steps : sequence of builder.states.AssemblyState
         Each adds exactly one part to the previous one.
     drawing_png : bytes or None
     clouds : sequence of ((n, 3) float32, (n, 3) float32)

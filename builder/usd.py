@@ -235,7 +235,7 @@ def states_layer(furniture, states: Sequence, reference: str):
     Parameters
     ----------
     furniture : builder.furniture.Furniture
-    states : sequence of builder.assembly.AssemblyState
+    states : sequence of builder.states.AssemblyState
     reference : str
         Asset path of the parts layer as the states layer will see it (relative).
     """

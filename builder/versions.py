@@ -10,8 +10,8 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
-from builder.assembly import EnumerationConfig
 from builder.errors import ConfigError, UnknownNameError
+from builder.states import EnumerationConfig
 
 
 @dataclass(frozen=True)

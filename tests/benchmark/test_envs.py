@@ -248,7 +248,7 @@ def test_learned2d_silhouette(furniture):
 
 def test_states_are_dataset_states(furniture):
     """The environment's complete state has the enumeration's state id."""
-    from builder.assembly import EnumerationConfig, enumerate_states
+    from builder.states import EnumerationConfig, enumerate_states
 
     f = furniture("chair_bernhard_0146")
     env = AssembleEnv(f, observe=("graph",))

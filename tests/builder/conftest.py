@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 import trimesh
 
-from builder.assembly import AssemblyState
 from builder.furniture import Furniture, Part
 from builder.geometry import pose
+from builder.states import AssemblyState
 
 SHARED_ASSETS = Path(__file__).resolve().parents[2] / ".." / "shared" / "assets" / "ikea-furniture"
 

@@ -5,21 +5,29 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from builder import assembly
-from builder.assembly import COMPLETE, INCOMPLETE, MISASSEMBLED, EnumerationConfig
+from builder.states import (
+    COMPLETE,
+    INCOMPLETE,
+    MISASSEMBLED,
+    WRONG_ANGLE,
+    WRONG_SITE,
+    EnumerationConfig,
+    assembly_order,
+    enumerate_states,
+)
 from tests.builder.handmade import make_chair, make_table
 
 
 @pytest.fixture(scope="module")
 def table():
     f = make_table()
-    return f, assembly.enumerate_states(f, EnumerationConfig(cap=10_000))
+    return f, enumerate_states(f, EnumerationConfig(cap=10_000))
 
 
 @pytest.fixture(scope="module")
 def chair():
     f = make_chair()
-    return f, assembly.enumerate_states(f, EnumerationConfig(cap=10_000))
+    return f, enumerate_states(f, EnumerationConfig(cap=10_000))
 
 
 def test_square_legs_are_one_group(table):
@@ -40,7 +48,7 @@ def test_leg_turned_90_is_not_a_new_state(table):
     f, e = table
     # no state carries the wrong-angle family: a square leg turned 90 deg is the same state
     assert e.counts["misassembled_by_family"]["wrong_angle"] == 0
-    assert all(assembly.WRONG_ANGLE not in s.errors for s in e.states)
+    assert all(WRONG_ANGLE not in s.errors for s in e.states)
 
 
 def test_table_mistakes_exist_and_are_physical(table):
@@ -65,7 +73,7 @@ def test_ids_unique_and_deterministic(table):
     f, e = table
     ids = [s.id for s in e.states]
     assert len(set(ids)) == len(ids)
-    again = assembly.enumerate_states(f, EnumerationConfig(cap=10_000))
+    again = enumerate_states(f, EnumerationConfig(cap=10_000))
     assert [s.id for s in again.states] == ids
 
 
@@ -88,7 +96,7 @@ def test_left_leg_in_right_place_is_misassembled(chair):
     assert hits, "the left leg mounted on the right leg's connector must be enumerated"
     for s in hits:
         assert s.kind == MISASSEMBLED and s.wrong == (1,)
-    assert any(assembly.WRONG_SITE in s.errors for s in hits)
+    assert any(WRONG_SITE in s.errors for s in hits)
 
 
 def test_swapped_legs_is_misassembled(chair):
@@ -102,9 +110,9 @@ def test_swapped_legs_is_misassembled(chair):
 
 def test_cap_is_deterministic_and_stratified():
     f = make_chair()
-    full = assembly.enumerate_states(f, EnumerationConfig(cap=10_000))
-    small = assembly.enumerate_states(f, EnumerationConfig(cap=12))
-    again = assembly.enumerate_states(f, EnumerationConfig(cap=12))
+    full = enumerate_states(f, EnumerationConfig(cap=10_000))
+    small = enumerate_states(f, EnumerationConfig(cap=12))
+    again = enumerate_states(f, EnumerationConfig(cap=12))
     assert [s.id for s in small.states] == [s.id for s in again.states]
     assert small.counts["total_after_cap"] == 13  # the complete state + 12 negatives
     assert small.counts["total_before_cap"] == full.counts["total_before_cap"]
@@ -115,7 +123,7 @@ def test_cap_is_deterministic_and_stratified():
 
 def test_assembly_order_reproduces_complete(table):
     f, e = table
-    order = assembly.assembly_order(f, e.complete)
+    order = assembly_order(f, e.complete)
     assert [s.n_placed for s in order] == list(range(1, f.n_parts + 1))
     assert order[-1].id == e.complete.id
     ids = {s.id for s in e.states}

@@ -12,8 +12,9 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 
-from builder import assembly, ikea
+from builder import ikea
 from builder.errors import FurnitureError
+from builder.states import EnumerationConfig, enumerate_states
 from tests.builder.assets_path import ikea_assets, ikea_ids
 
 IDS = ikea_ids()
@@ -69,7 +70,7 @@ V1_FAST = ["table_lack_0825", "chair_ivar_0668", "chair_bernhard_0146", "bookcas
 @pytest.mark.parametrize("fid", V1_FAST)
 def test_complete_state_reproduces_xml(fid):
     f = ikea.load(ikea_assets() / f"{fid}.xml")
-    e = assembly.enumerate_states(f, assembly.EnumerationConfig(cap=50))
+    e = enumerate_states(f, EnumerationConfig(cap=50))
     c = e.complete
     for p in f.parts:
         np.testing.assert_array_equal(c.pose_of(p.index), p.target)

@@ -17,6 +17,7 @@ import pytest
 
 from builder import pipeline, schema, versions
 from builder.errors import AssetError, ConfigError, UnknownNameError
+from builder.loading import load_furniture
 from tests.builder.assets_path import ikea_assets
 
 SMOKE = versions.resolve(1, "smoke")
@@ -241,7 +242,7 @@ def test_wrong_checksum_is_refused(tmp_path):
     assert out.returncode != 0 and "Traceback" not in out.stderr
     assert "checksum mismatch" in out.stderr and "leg3.stl" in out.stderr
     with pytest.raises(AssetError):
-        pipeline.load_spec(versions.FurnitureSpec("table_lack_0825", "table", "train"), str(src))
+        load_furniture("table_lack_0825", str(src), verify_pinned=True)
 
 
 def test_missing_assets_is_one_line(tmp_path):

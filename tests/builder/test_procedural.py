@@ -224,6 +224,7 @@ def test_bad_input_is_a_clear_error():
 
 def test_cli_lists_procedural_furniture(capsys):
     from builder import cli
+    from builder.loading import load_furniture
 
     assert cli.main(["procedural", "--class", "desk", "-n", "3"]) == 0
     lines = capsys.readouterr().out.splitlines()
@@ -231,7 +232,7 @@ def test_cli_lists_procedural_furniture(capsys):
     assert "desk/pedestal" in lines[2]
     assert cli.main(["procedural", "--class", "tabel"]) == 2
     assert "did you mean 'table'" in capsys.readouterr().err
-    assert cli.load_furniture("bench_proc_0002").source == _gen("bench", 2).source
+    assert load_furniture("bench_proc_0002").source == _gen("bench", 2).source
 
 
 def test_class_sheet(tmp_path):
@@ -271,15 +272,15 @@ def _smallest_per_design(limit: int = 24):
 
 @pytest.mark.parametrize(("cls", "index"), _smallest_per_design())
 def test_enumeration_finds_one_complete_and_mistakes(cls, index):
-    from builder import assembly
+    from builder.states import COMPLETE, MISASSEMBLED, EnumerationConfig, enumerate_states
 
     f = _gen(cls, index)
     # a small budget keeps the test quick; mistakes show up in the first layers already
-    cfg = assembly.EnumerationConfig(cap=50, expand_cap=4, expand_cap_correct=4, option_budget=1500)
-    result = assembly.enumerate_states(f, cfg)
+    cfg = EnumerationConfig(cap=50, expand_cap=4, expand_cap_correct=4, option_budget=1500)
+    result = enumerate_states(f, cfg)
     kinds = [s.kind for s in result.states]
-    assert kinds.count(assembly.COMPLETE) == 1, (f.id, result.counts)
-    assert assembly.MISASSEMBLED in kinds, (f.id, f.source, result.counts)
+    assert kinds.count(COMPLETE) == 1, (f.id, result.counts)
+    assert MISASSEMBLED in kinds, (f.id, f.source, result.counts)
 
 
 def test_sheet_per_class_cli(tmp_path):

@@ -362,8 +362,10 @@ def test_cli_state_and_sheet_use_the_enumeration(tmp_path, monkeypatch):
     """``--state`` and the sheet's states row, with a stand-in for the enumeration."""
     from types import SimpleNamespace
 
-    from builder import assembly, ikea
+    import builder.states
+    from builder import ikea
     from builder.cli import main
+    from builder.states import COMPLETE, INCOMPLETE, MISASSEMBLED, AssemblyState
 
     assets = str(_assets())
     f = ikea.load(Path(assets) / "chair_ivar_0668.xml", "chair_ivar_0668")
@@ -372,18 +374,17 @@ def test_cli_state_and_sheet_use_the_enumeration(tmp_path, monkeypatch):
     shifted[1, :3, 3] += [0.0, 0.0, 0.3]
 
     def state(placed, poses, kind, key):
-        return assembly.AssemblyState(f.id, placed, np.asarray(poses), kind, key=key)
+        return AssemblyState(f.id, placed, np.asarray(poses), kind, key=key)
 
     states = [
-        state(all_parts, [p.target for p in f.parts], assembly.COMPLETE, "c"),
-        state((f.seed,), [f.parts[f.seed].target], assembly.INCOMPLETE, "i"),
-        state(all_parts, shifted, assembly.MISASSEMBLED, "m"),
+        state(all_parts, [p.target for p in f.parts], COMPLETE, "c"),
+        state((f.seed,), [f.parts[f.seed].target], INCOMPLETE, "i"),
+        state(all_parts, shifted, MISASSEMBLED, "m"),
     ]
     monkeypatch.setattr(
-        assembly,
+        builder.states,
         "enumerate_states",
         lambda furniture, *config: SimpleNamespace(states=states),
-        raising=False,
     )
     out = tmp_path / "seed.png"
     args = ["render", f.id, "--azimuth", "40", "--assets", assets, "--out", str(out)]

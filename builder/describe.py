@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from builder import assembly
+from builder.states import EnumerationConfig, enumerate_states
 
 
-def report(f, config: assembly.EnumerationConfig | None = None) -> dict:
+def report(f, config: EnumerationConfig | None = None) -> dict:
     """Everything ``inspect`` prints, as one JSON-able dict.
 
     Keys include ``id``, ``class``, ``n_parts``, ``n_sites``, ``counts`` (``complete``,
@@ -13,7 +13,7 @@ def report(f, config: assembly.EnumerationConfig | None = None) -> dict:
     ``total_after_cap``) and ``site_residuals``: for each weld pair, how far its best
     mating sites are apart in the assembled pose (inconsistent sites show up here).
     """
-    e = assembly.enumerate_states(f, config)
+    e = enumerate_states(f, config)
     out = f.summary()
     out["parts"] = [
         {

@@ -1,0 +1,538 @@
+"""Assembly physics of one furniture: placements, attach options, interpenetration.
+
+:class:`AssemblySpace` answers the questions both the state enumeration
+(:mod:`builder.states`) and the RL environment ask: where does part B go when attached
+to placed part A through a site pair at an angle, is that placement one already seen
+(equal geometry, interchangeable parts included), is it a target slot, and do two
+placed parts interpenetrate. :class:`MemoizedSpace` answers the same with its geometric
+tests memoized by relative pose, for long-running users (an RL episode keeps producing
+new absolute poses whose relative poses recur).
+
+Attaching part B to placed part A through sites ``s_a`` (on A) and ``s_b`` (on B) at
+angle ``theta`` about the site's up axis puts B at ``pose_A @ S_a @ Rz(theta) @ inv(S_b)``.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from builder import geometry
+
+if TYPE_CHECKING:
+    from builder.states import EnumerationConfig
+
+#: The family of an attach option: correct, or the error family it commits.
+CORRECT = "correct"
+WRONG_ANGLE, WRONG_SITE, WRONG_FACE, WRONG_END = (
+    "wrong_angle",
+    "wrong_site",
+    "wrong_face",
+    "wrong_end",
+)
+#: The four error families, in the order results list them.
+ERROR_FAMILIES = (WRONG_ANGLE, WRONG_SITE, WRONG_FACE, WRONG_END)
+
+ANGLES_90 = (0.0, 90.0, 180.0, 270.0)
+#: Site index of an attach along a weld pair that has no mating connectors.
+WELD = -1
+_FLIP = np.diag([1.0, -1.0, -1.0, 1.0])  # Rx(180): a frame whose up axis points the other way
+
+
+class AssemblySpace:
+    """Placements, attach options and physical checks for one furniture (cached)."""
+
+    def __init__(self, f, cfg: EnumerationConfig):
+        from builder.proximity import SurfaceQuery
+
+        self.f, self.cfg = f, cfg
+        self.size = f.extent
+        self.same_tol = cfg.same_tol * self.size
+        self.pen_tol = cfg.penetration_tol * self.size
+        self.group_of = f.group_of
+        self.to_rep = f.to_rep
+        self.rep_of = [g[0] for g in f.groups]
+        self.queries = [SurfaceQuery(p.vertices, p.faces) for p in f.parts]
+        self.samples = [p.samples for p in f.parts]
+        # surface samples alone miss a part sitting inside an equal one; add interior points
+        self.probe = [
+            np.concatenate(
+                [p.samples, _interior(p, q, geometry.rng_for("interior", f.id, p.index))]
+            )
+            for p, q in zip(f.parts, self.queries, strict=True)
+        ]
+        self.centroids = [p.moments[0] for p in f.parts]
+        # placements per group, as poses of the representative's frame; slots first
+        self.placements: list[list[np.ndarray]] = [[] for _ in f.groups]
+        self.slot_owner: list[list[int]] = [[] for _ in f.groups]
+        for p in f.parts:
+            g = self.group_of[p.index]
+            self.placements[g].append(p.target @ geometry.invert(self.to_rep[p.index]))
+            self.slot_owner[g].append(p.index)
+        self.sigs: list[np.ndarray | None] = [None for _ in f.groups]
+        self.own_slot = {}
+        for owners in self.slot_owner:
+            for k, owner in enumerate(owners):
+                self.own_slot[owner] = k
+        self._collide: dict = {}
+        self._pose_ids: dict = {}
+        self._options: dict = {}
+        self._attach: dict = {}
+        self.conn = {p.index: [] for p in f.parts}
+        self.faces = {p.index: [] for p in f.parts}
+        for si, s in enumerate(f.sites):
+            if s.kind == "connector":
+                self.conn[s.part].append(si)
+            elif s.landmark in ("top", "bottom"):
+                self.faces[s.part].append(si)
+        self.roles = [f.role_of(p.index) for p in f.parts]
+        self.residuals = []
+        self.site_targets = self._site_targets()
+        # weld pairs without a mating connector pair still connect, at the XML's relative pose
+        self.weld_only: dict[tuple[int, int], np.ndarray] = {}
+        for i, j in f.welds:
+            for a, b in ((i, j), (j, i)):
+                if not any(
+                    f.sites[sa].mates(f.sites[sb]) for sa in self.conn[a] for sb in self.conn[b]
+                ):
+                    self.weld_only[(a, b)] = geometry.invert(f.parts[a].target) @ f.parts[b].target
+        # overlap the complete assembly itself has (dowels, grooves, loose meshes) is allowed
+        ng = len(f.groups)
+        self.allow = np.zeros((ng, ng))
+        for a in f.parts:
+            for b in f.parts:
+                if a.index != b.index:
+                    frac = self._deep_fraction(a.index, a.target, b.index, b.target)
+                    ga, gb = self.group_of[a.index], self.group_of[b.index]
+                    self.allow[ga, gb] = max(self.allow[ga, gb], frac)
+
+    # ------------------------------------------------------------ placements
+    def part_pose(self, part: int, g: int, pid: int) -> np.ndarray:
+        if pid < len(self.slot_owner[g]) and self.slot_owner[g][pid] == part:
+            return self.f.parts[part].target  # bit-exact assembled pose
+        return self.placements[g][pid] @ self.to_rep[part]
+
+    def deviation(self, g: int, rep_pose_a: np.ndarray, rep_pose_b: np.ndarray) -> float:
+        """Max distance of the rep's samples at pose a to its surface at pose b."""
+        rep = self.rep_of[g]
+        rel = geometry.invert(rep_pose_b) @ rep_pose_a
+        return float(
+            self.queries[rep].distance(geometry.transform_points(rel, self.samples[rep])).max()
+        )
+
+    def _signature(self, g: int, rep_pose: np.ndarray) -> np.ndarray:
+        """``(12,)``: world centroid and second-moment matrix of the rep at a pose.
+
+        Equal geometry gives equal signatures (self-symmetry included), so it is a
+        cheap necessary test before the surface-distance one.
+        """
+        rep = self.f.parts[self.rep_of[g]]
+        c, values, axes = rep.moments
+        r = rep_pose[:3, :3] @ axes
+        m = (r * values) @ r.T
+        return np.concatenate([rep_pose[:3, :3] @ c + rep_pose[:3, 3], m.ravel()])
+
+    def placement_id(self, g: int, rep_pose: np.ndarray) -> int:
+        """Id of an equal existing placement of group ``g``, registering a new one if none."""
+        # the same pose reached along another path: no geometry needed
+        qkey = (g, np.round(rep_pose[:3] / (1e-6 * self.size)).astype(np.int64).tobytes())
+        hit = self._pose_ids.get(qkey)
+        if hit is not None:
+            return hit
+        pid = self._placement_id(g, rep_pose)
+        self._pose_ids[qkey] = pid
+        return pid
+
+    def _placement_id(self, g: int, rep_pose: np.ndarray) -> int:
+        sig = self._signature(g, rep_pose)
+        sigs = self._sigs(g)
+        sigma = float(np.sqrt(self.f.parts[self.rep_of[g]].moments[1].max()))
+        d_c = np.linalg.norm(sigs[:, :3] - sig[:3], axis=1)
+        d_m = np.linalg.norm(sigs[:, 3:] - sig[3:], axis=1)
+        near = np.flatnonzero((d_c <= self.same_tol) & (d_m <= 3.0 * self.same_tol * sigma))
+        for k in near:
+            if self.deviation(g, rep_pose, self.placements[g][k]) <= self.same_tol:
+                return int(k)
+        self.placements[g].append(rep_pose)
+        self.sigs[g] = np.vstack([sigs, sig])
+        return len(self.placements[g]) - 1
+
+    def _sigs(self, g: int) -> np.ndarray:
+        if self.sigs[g] is None:  # slots, on first use
+            self.sigs[g] = np.stack([self._signature(g, q) for q in self.placements[g]])
+        return self.sigs[g]
+
+    def is_slot(self, g: int, pid: int) -> bool:
+        return pid < len(self.slot_owner[g])
+
+    # --------------------------------------------------------------- physics
+    def collides(self, a: int, ga: int, pa: int, b: int, gb: int, pb: int) -> bool:
+        key = (ga, pa, gb, pb) if (ga, pa) <= (gb, pb) else (gb, pb, ga, pa)
+        hit = self._collide.get(key)
+        if hit is None:
+            hit = self._penetrates(b, self.part_pose(b, gb, pb), a, self.part_pose(a, ga, pa)) or (
+                self._penetrates(a, self.part_pose(a, ga, pa), b, self.part_pose(b, gb, pb))
+            )
+            self._collide[key] = hit
+        return hit
+
+    def _deep_fraction(
+        self, moving: int, pose_m: np.ndarray, fixed: int, pose_f: np.ndarray
+    ) -> float:
+        """Share of ``moving``'s probe points deeper than the tolerance inside ``fixed``."""
+        pts = geometry.transform_points(geometry.invert(pose_f) @ pose_m, self.probe[moving])
+        fp = self.f.parts[fixed]
+        lo, hi = fp.vertices.min(axis=0) + self.pen_tol, fp.vertices.max(axis=0) - self.pen_tol
+        near = np.all((pts > lo) & (pts < hi), axis=1)
+        if not near.any():
+            return 0.0
+        depth = self.queries[fixed].penetration(pts[near])
+        return float((depth > self.pen_tol).sum() / len(pts))
+
+    def _penetrates(self, moving: int, pose_m: np.ndarray, fixed: int, pose_f: np.ndarray) -> bool:
+        allowed = (
+            self.cfg.penetration_frac
+            + 1.5 * self.allow[self.group_of[moving], self.group_of[fixed]]
+        )
+        return self._deep_fraction(moving, pose_m, fixed, pose_f) > allowed
+
+    # -------------------------------------------------------- correct sites
+    def _site_targets(self) -> dict[tuple[int, int], list[tuple[int, float]]]:
+        """For each (part, connector) the slots it is the best connector for, with the residual.
+
+        Correct placements come from the assembled poses: for each weld pair the
+        mating site pair and angle closest to the XML's relative pose define the
+        correct connection, even where the sites are off.
+        """
+        f = self.f
+        out: dict[tuple[int, int], list[tuple[int, float]]] = {}
+        for i, j in f.welds:
+            for a, b in ((i, j), (j, i)):
+                best = None
+                for sa in self.conn[a]:
+                    for sb in self.conn[b]:
+                        if not f.sites[sa].mates(f.sites[sb]):
+                            continue
+                        for ang in self.angles(sa, sb):
+                            pose_b = f.parts[a].target @ self.attach_rel(sa, sb, ang)
+                            rel = geometry.invert(f.parts[b].target) @ pose_b
+                            # point correspondences (not surface distance): a symmetric
+                            # part turned onto itself must not win over the intended pair
+                            pts = geometry.transform_points(rel, self.samples[b])
+                            dev = float(np.linalg.norm(pts - self.samples[b], axis=1).mean())
+                            if best is None or dev < best[0] - 1e-12:
+                                best = (dev, sa, sb, ang)
+                if best is None:
+                    continue
+                dev, sa, sb, ang = best
+                out.setdefault((a, sa), []).append((b, dev))
+                if a < b:
+                    pa = f.parts[a].target @ f.sites[sa].frame
+                    pb = f.parts[b].target @ f.sites[sb].frame
+                    self.residuals.append(
+                        {
+                            "parts": [f.parts[a].name, f.parts[b].name],
+                            "sites": [f.sites[sa].name, f.sites[sb].name],
+                            "distance": float(np.linalg.norm(pa[:3, 3] - pb[:3, 3])),
+                            "up_cosine": float(pa[:3, 2] @ pb[:3, 2]),
+                            "deviation": dev,
+                        }
+                    )
+        return out
+
+    # --------------------------------------------------------------- options
+    def angles(self, sa: int, sb: int) -> tuple[float, ...]:
+        listed = self.f.sites[sa].angles or ()
+        return tuple(sorted(set(ANGLES_90) | set(listed)))
+
+    def listed(self, sa: int) -> tuple[float, ...]:
+        return self.f.sites[sa].angles or ANGLES_90
+
+    def attach_rel(self, sa: int, sb: int, angle: float, flip_a=False, flip_b=False) -> np.ndarray:
+        fa = self.f.sites[sa].frame @ _FLIP if flip_a else self.f.sites[sa].frame
+        fb = self.f.sites[sb].frame @ _FLIP if flip_b else self.f.sites[sb].frame
+        return fa @ geometry.rot_z(angle) @ geometry.invert(fb)
+
+    def option_list(self, a: int, b: int) -> list[tuple]:
+        hit = self._options.get((a, b))
+        if hit is None:
+            hit = self._options[(a, b)] = list(self.options(a, b))
+        return hit
+
+    def options(self, a: int, b: int):
+        """Attach options of ``b`` onto ``a``: (site_a, site_b, angle, flip_a, flip_b, family)."""
+        sites = self.f.sites
+        role_a, role_b = self.roles[a], self.roles[b]
+        if (a, b) in self.weld_only:
+            yield WELD, WELD, 0.0, False, False, CORRECT
+        for sa in self.conn[a]:
+            s_a = sites[sa]
+            for sb in self.conn[b]:
+                s_b = sites[sb]
+                if s_a.mates(s_b):
+                    for ang in self.angles(sa, sb):
+                        yield sa, sb, ang, False, False, WRONG_ANGLE
+                elif s_b.partner == s_a.role and s_a.partner != s_b.role:
+                    for ang in self.listed(sa):
+                        yield sa, sb, ang, False, False, WRONG_SITE
+            if s_a.partner == role_b:
+                for sb in self.faces[b]:
+                    for flip in (False, True):
+                        for ang in self.listed(sa):
+                            yield sa, sb, ang, False, flip, WRONG_END
+        for sa in self.faces[a]:
+            for sb in self.conn[b]:
+                if sites[sb].partner == role_a:
+                    for flip in (False, True):
+                        for ang in self.listed(sb):
+                            yield sa, sb, ang, flip, False, WRONG_FACE
+
+    def place(self, a: int, ga: int, pa: int, b: int, opt) -> tuple[int, int, bool, str]:
+        """Where option ``opt`` puts part ``b`` (attached to ``a`` at placement ``pa``).
+
+        Returns ``(part placed, placement id, at a slot, family)``: a placement that
+        lands on a free slot of b's group snaps to it and the slot's own part is
+        the one placed (interchangeable parts are one and the same).
+        """
+        key = (a, pa, b, opt)
+        hit = self._attach.get(key)
+        if hit is not None:
+            return hit
+        sa, sb, ang, flip_a, flip_b, family = opt
+        gb = self.group_of[b]
+        if sa == WELD:
+            rel = self.weld_only[(a, b)]
+        else:
+            rel = self.attach_rel(sa, sb, ang, flip_a, flip_b)
+        pose_b = self.part_pose(a, ga, pa) @ rel
+        rep_pose = pose_b @ geometry.invert(self.to_rep[b])
+        pid = None
+        # correct connector at its slot: snap within that connection's own residual
+        if self.is_slot(ga, pa) and self.slot_owner[ga][pa] == a and not (flip_a or flip_b):
+            for slot_part, residual in self.site_targets.get((a, sa), ()):
+                if self.group_of[slot_part] != gb:
+                    continue
+                k = self.own_slot[slot_part]
+                rel = geometry.invert(self.placements[gb][k]) @ rep_pose
+                rep = self.rep_of[gb]
+                pts = geometry.transform_points(rel, self.samples[rep])
+                if self.queries[rep].distance(pts).mean() <= residual + self.same_tol:
+                    pid = k
+                    break
+        if pid is None:
+            pid = self.placement_id(gb, rep_pose)
+        slot = self.is_slot(gb, pid)
+        # interchangeable parts are one and the same: the slot's own part takes it
+        part = self.slot_owner[gb][pid] if slot else b
+        hit = (part, pid, slot, CORRECT if slot else family)
+        self._attach[key] = hit
+        return hit
+
+
+def _interior(part, query, rng: np.random.Generator, n: int = 64) -> np.ndarray:
+    """Up to ``n`` points inside the part, ``(k, 3) float64`` in its frame."""
+    lo, hi = part.vertices.min(axis=0), part.vertices.max(axis=0)
+    cand = lo + rng.random((8 * n, 3)) * (hi - lo)
+    return cand[query.inside(cand)][:n]
+
+
+class MemoizedSpace(AssemblySpace):
+    """:class:`AssemblySpace` with its two geometric tests memoized by
+    relative pose.
+
+    Both depend only on the pose of one part relative to the other (surface deviation
+    between two placements of a group; penetration of one part into another), and an
+    episode keeps producing new absolute poses whose relative poses recur (a part
+    attached the same way to a part placed somewhere new). Relative poses are keyed
+    at 1e-6 of the furniture size (and 1e-6 in rotation), far below the 1 % tolerances
+    the tests are compared with, so the answers are the dataset's.
+    """
+
+    def __init__(self, f, cfg):
+        self._rel_dev: dict = {}
+        self._rel_deep: dict = {}
+        self._boxes: dict = {}
+        self._balls: dict = {}
+        self._quantum = 1e-6 * f.extent
+        self._poses: dict = {}
+        self._grids: dict = {}
+        super().__init__(f, cfg)
+        # bounding balls of the probes and tolerance-shrunk boxes, for a vectorized
+        # pre-test of many placements against one part (see clear_of)
+        for p in f.parts:
+            self._box(p.index)
+            self._ball(p.index)
+        lo = np.stack([self._boxes[i][0] for i in range(f.n_parts)])
+        hi = np.stack([self._boxes[i][1] for i in range(f.n_parts)])
+        self._bc, self._bh = (lo + hi) / 2.0, (hi - lo) / 2.0  # may be < 0: an empty box
+        plo = np.stack([self.probe[i].min(axis=0) for i in range(f.n_parts)])
+        phi = np.stack([self.probe[i].max(axis=0) for i in range(f.n_parts)])
+        self._pc, self._ph = (plo + phi) / 2.0, (phi - plo) / 2.0
+
+    def collides(self, a, ga, pa, b, gb, pb) -> bool:
+        """As :meth:`AssemblySpace.collides`, with memoized part poses."""
+        key = (ga, pa, gb, pb) if (ga, pa) <= (gb, pb) else (gb, pb, ga, pa)
+        hit = self._collide.get(key)
+        if hit is None:
+            pose_a, pose_b = self.pose(a, ga, pa), self.pose(b, gb, pb)
+            hit = self._penetrates(b, pose_b, a, pose_a) or self._penetrates(a, pose_a, b, pose_b)
+            self._collide[key] = hit
+        return hit
+
+    def _placement_id(self, g: int, rep_pose: np.ndarray) -> int:
+        """As :meth:`AssemblySpace._placement_id` (the lowest-numbered equal placement, else
+        a new one), with the signature candidates found in a grid of centroids (cells of
+        the tolerance) instead of a scan over every placement, which grows all episode."""
+        grid, sigs = self._grid(g)
+        sig = self._signature(g, rep_pose)
+        tol = self.same_tol
+        cell = np.floor(sig[:3] / tol).astype(np.int64)
+        near = []
+        for c in (cell + _NEIGHBOURS).tolist():
+            hit = grid.get(tuple(c))
+            if hit:
+                near += hit
+        sigma = float(np.sqrt(self.f.parts[self.rep_of[g]].moments[1].max()))
+        for k in sorted(near):
+            other = sigs[k]
+            if (np.linalg.norm(other[:3] - sig[:3]) <= tol
+                    and np.linalg.norm(other[3:] - sig[3:]) <= 3.0 * tol * sigma
+                    and self.deviation(g, rep_pose, self.placements[g][k]) <= tol):
+                return int(k)
+        self.placements[g].append(rep_pose)
+        k = len(self.placements[g]) - 1
+        sigs.append(sig)
+        grid.setdefault(tuple(cell.tolist()), []).append(k)
+        return k
+
+    def _grid(self, g: int):
+        hit = self._grids.get(g)
+        if hit is None:  # the slots, on first use
+            grid: dict = {}
+            sigs = [self._signature(g, q) for q in self.placements[g]]
+            for k, sig in enumerate(sigs):
+                cell = tuple(np.floor(sig[:3] / self.same_tol).astype(np.int64).tolist())
+                grid.setdefault(cell, []).append(k)
+            hit = self._grids[g] = (grid, sigs)
+        return hit
+
+    def pose(self, part: int, g: int, pid: int) -> np.ndarray:
+        """:meth:`part_pose`, memoized (placements never change once registered)."""
+        key = (part, g, pid)
+        hit = self._poses.get(key)
+        if hit is None:
+            hit = self._poses[key] = self.part_pose(part, g, pid)
+        return hit
+
+    def clear_of(self, parts, poses: np.ndarray, fixed: int, pose_f: np.ndarray) -> np.ndarray:
+        """``(k,) bool``: placements that certainly do not interpenetrate ``fixed``.
+
+        True where, both ways, the moving part's probe box (the box around its probe
+        points) is separated from the other part's tolerance-shrunk box (a separating
+        axis test); then :meth:`collides` finds no probe point in the box either way
+        and answers False. The others need :meth:`collides`.
+
+        Parameters
+        ----------
+        parts : (k,) int
+        poses : (k, 4, 4) float64
+        fixed : int
+        pose_f : (4, 4) float64
+        """
+        parts = np.asarray(parts, dtype=np.int64)
+        inv_f = geometry.invert(pose_f)
+        rel1 = np.einsum("ij,kjl->kil", inv_f, poses)  # part k in the fixed frame
+        rel2 = np.linalg.inv(rel1)  # the fixed part in part k's frame
+        far1 = _separated(self._bc[fixed], self._bh[fixed], rel1, self._pc[parts],
+                          self._ph[parts])
+        far2 = _separated(self._bc[parts], self._bh[parts], rel2, self._pc[fixed][None],
+                          self._ph[fixed][None])
+        return far1 & far2
+
+    def _box(self, part: int):
+        box = self._boxes.get(part)
+        if box is None:
+            v = self.f.parts[part].vertices
+            box = self._boxes[part] = (v.min(axis=0) + self.pen_tol, v.max(axis=0) - self.pen_tol)
+        return box
+
+    def _ball(self, part: int):
+        ball = self._balls.get(part)
+        if ball is None:
+            pr = self.probe[part]
+            c = (pr.min(axis=0) + pr.max(axis=0)) / 2.0
+            ball = self._balls[part] = (c, float(np.linalg.norm(pr - c, axis=1).max()))
+        return ball
+
+    def _rel_key(self, rel: np.ndarray) -> bytes:
+        q = np.empty(12)
+        q[:9] = rel[:3, :3].ravel() * 1e6
+        q[9:] = rel[:3, 3] / self._quantum
+        return np.round(q).astype(np.int64).tobytes()
+
+    def deviation(self, g, rep_pose_a, rep_pose_b) -> float:
+        rel = geometry.invert(rep_pose_b) @ rep_pose_a
+        key = (g, self._rel_key(rel))
+        hit = self._rel_dev.get(key)
+        if hit is None:
+            hit = self._rel_dev[key] = super().deviation(g, rep_pose_a, rep_pose_b)
+        return hit
+
+    def _deep_fraction(self, moving, pose_m, fixed, pose_f) -> float:
+        """As :meth:`AssemblySpace._deep_fraction`, with the fixed part's box cached and
+        a bounding-sphere test first (no probe point can be in the box: 0, exactly as
+        the box filter would find)."""
+        rel = geometry.invert(pose_f) @ pose_m
+        key = (moving, fixed, self._rel_key(rel))
+        hit = self._rel_deep.get(key)
+        if hit is not None:
+            return hit
+        lo, hi = self._box(fixed)
+        ball = self._ball(moving)
+        centre = rel[:3, :3] @ ball[0] + rel[:3, 3]
+        gap = np.maximum(lo - centre, 0.0) + np.maximum(centre - hi, 0.0)
+        if float(np.linalg.norm(gap)) > ball[1]:
+            hit = 0.0
+        else:
+            pts = geometry.transform_points(rel, self.probe[moving])
+            near = np.all((pts > lo) & (pts < hi), axis=1)
+            if not near.any():
+                hit = 0.0
+            else:
+                depth = self.queries[fixed].penetration(pts[near])
+                hit = float((depth > self.pen_tol).sum() / len(pts))
+        self._rel_deep[key] = hit
+        return hit
+
+
+#: The 27 grid cells around (and including) a cell.
+_NEIGHBOURS = np.array(list(np.ndindex(3, 3, 3)), dtype=np.int64) - 1
+
+
+def _separated(ca, ha, rel, cb, hb) -> np.ndarray:
+    """``(k,) bool``: boxes A (axis-aligned, centre ``ca (3,)`` or ``(k, 3)``, half sizes
+    ``ha``) and B_k (centre ``cb``, half sizes ``hb`` in its own frame, posed by
+    ``rel (k, 4, 4)`` in A's frame) are disjoint by the separating-axis test
+    (Gottschalk's 15 axes). An empty A (a half size < 0) is disjoint from everything.
+    """
+    r = rel[:, :3, :3]
+    t = np.einsum("kij,kj->ki", r, np.broadcast_to(cb, (len(r), 3))) + rel[:, :3, 3] - ca
+    ha = np.broadcast_to(ha, t.shape)
+    hb = np.broadcast_to(hb, t.shape)
+    ar = np.abs(r) + 1e-9  # slack: parallel edges must not separate by round-off
+    sep = np.any(ha < 0, axis=1)
+    # A's axes, then B's
+    sep |= np.any(np.abs(t) > ha + np.einsum("kij,kj->ki", ar, hb), axis=1)
+    tb = np.einsum("kij,ki->kj", r, t)
+    sep |= np.any(np.abs(tb) > np.einsum("kij,ki->kj", ar, ha) + hb, axis=1)
+    # the nine edge-edge axes A_i x B_j
+    for i in range(3):
+        i1, i2 = (i + 1) % 3, (i + 2) % 3
+        for j in range(3):
+            j1, j2 = (j + 1) % 3, (j + 2) % 3
+            lhs = np.abs(t[:, i2] * r[:, i1, j] - t[:, i1] * r[:, i2, j])
+            rhs = (ha[:, i1] * ar[:, i2, j] + ha[:, i2] * ar[:, i1, j]
+                   + hb[:, j1] * ar[:, i, j2] + hb[:, j2] * ar[:, i, j1])
+            sep |= lhs > rhs
+    return sep
