@@ -1,9 +1,10 @@
-"""Baselines for the assembly2d benchmark; every module here registers itself on import.
+"""The built-in baselines of the assembly2d benchmark: implementations of
+:mod:`benchmark.interfaces`, registered through the ``assembly2d.baselines`` entry points
+declared in ``pyproject.toml`` (the benchmark never imports this package).
 
-Except the helper modules in :data:`HELPER_MODULES` (network code, training
-machinery, the pretraining command): the registry does not import them, so that
-finding a baseline never imports torch.
+Conformity: :mod:`~baselines.simple` (random, constant, bias probe),
+:mod:`~baselines.silhouette`, :mod:`~baselines.assemblerl2d` (the thesis network; its
+parts in :mod:`~baselines.models`, :mod:`~baselines.ppfnet`, :mod:`~baselines.pointnet2`,
+:mod:`~baselines.training`, :mod:`~baselines.pretrain`). Assembly policies:
+:mod:`~baselines.policies` (random, greedy), :mod:`~baselines.ppo`.
 """
-
-#: Modules of this package that register no baseline (skipped by the registry).
-HELPER_MODULES = frozenset({"models", "ppfnet", "pointnet2", "pretrain", "training"})

@@ -48,8 +48,8 @@ from pathlib import Path
 
 import numpy as np
 
-from baselines.base import Baseline
 from benchmark.data import PairSet
+from benchmark.interfaces import Baseline
 from benchmark.registry import get_task, register_baseline
 from builder.errors import ConfigError, DatasetError
 from builder.geometry import rng_for, stable_seed

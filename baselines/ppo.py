@@ -20,7 +20,7 @@ import time
 
 import numpy as np
 
-from baselines.base import Policy
+from benchmark.interfaces import Policy
 from benchmark.registry import register_baseline
 from builder.errors import MissingDependencyError
 

@@ -20,8 +20,8 @@ import cv2
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from baselines.base import Baseline
 from benchmark.data import LRUCache, PairSet
+from benchmark.interfaces import Baseline
 from benchmark.progress import track
 from benchmark.registry import register_baseline
 from builder import camera

@@ -13,8 +13,8 @@ import numpy as np
 from sklearn.ensemble import HistGradientBoostingClassifier
 from threadpoolctl import threadpool_limits
 
-from baselines.base import Baseline
 from benchmark.data import PairSet
+from benchmark.interfaces import Baseline
 from benchmark.progress import track
 from benchmark.registry import register_baseline
 from builder.geometry import rng_for

@@ -2,8 +2,7 @@
 
 Kept apart from :mod:`baselines.assemblerl2d` (which registers the baselines and
 imports this module only when a model is built), so that listing or running the other
-baselines does not import torch. Not a baseline module: the registry skips it
-(:data:`baselines.HELPER_MODULES`).
+baselines does not import torch.
 """
 
 from __future__ import annotations

@@ -13,7 +13,7 @@ from pathlib import Path
 
 from builder.errors import ConfigError, run_cli
 
-#: The hard tier is meant to defeat the bias probe (DESIGN: AUROC <= 0.6 there).
+#: The hard tier is meant to defeat the bias probe (docs/design.md: AUROC <= 0.6 there).
 BIAS_LIMIT = 0.6
 
 
@@ -188,7 +188,7 @@ def _evaluate_assembly(args, tasks, policies, seeds, budget, device, results_dir
     from rich.console import Console
     from rich.table import Table
 
-    from benchmark import assembly
+    from benchmark import assembly_tasks
 
     furniture = [s.strip() for s in args.furniture.split(",") if s.strip()] if args.furniture \
         else None
@@ -207,7 +207,7 @@ def _evaluate_assembly(args, tasks, policies, seeds, budget, device, results_dir
                     console.print(f"  {_t} / {_p} / seed {_s} / {fid}: success {ok}/{len(eps)}",
                                   soft_wrap=True)
 
-                rec = assembly.run_one(
+                rec = assembly_tasks.run_one(
                     t, p, s, budget, device, assets=args.assets, furniture=furniture,
                     reward_kwargs=reward_kwargs, episodes=args.episodes,
                     results_dir=results_dir, record_dir=args.record, on_furniture=each)

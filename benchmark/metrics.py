@@ -28,6 +28,9 @@ from builder import schema
 from builder.geometry import rng_for
 
 METRICS = ("accuracy", "balanced_accuracy", "auroc", "average_precision", "f1")
+#: The assembly tasks' metrics (:mod:`benchmark.assembly_tasks`), each with an interval.
+ASSEMBLY_METRICS = ("success_rate", "correct_connection_rate", "episode_length", "return",
+                    "dead_end_rate", "invalid_rate")
 THRESHOLD = 0.5
 #: Replicates are drawn in blocks of this size: fixed, so intervals don't depend on memory.
 _BLOCK = 200

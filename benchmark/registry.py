@@ -5,31 +5,39 @@ is an error (two plugins fighting over a name is a bug, not an override); lookin
 an unknown name raises :class:`builder.errors.UnknownNameError`, which suggests the
 nearest known names.
 
-Built-in tasks live in :mod:`benchmark.tasks`; baselines are every module of the
-``baselines`` package (but its ``HELPER_MODULES``) plus the ``assembly2d.baselines``
-entry-point group, imported
-on first lookup so that a new baseline module registers itself just by existing::
+Both registries fill from entry points on first lookup, one name per entry:
+``assembly2d.tasks`` (a :class:`~benchmark.interfaces.Task` or
+:class:`~benchmark.interfaces.AssemblyTask` instance) and ``assembly2d.baselines`` (a
+:class:`~benchmark.interfaces.Baseline` or :class:`~benchmark.interfaces.Policy`
+subclass). The built-in baselines are declared there in this project's
+``pyproject.toml`` exactly as an outside package declares its own, so the benchmark never
+imports the ``baselines`` package::
 
-    from benchmark.registry import register_baseline
+    # pyproject.toml of a plugin
+    [project.entry-points."assembly2d.baselines"]
+    my-model = "my_package.model:MyModel"
 
-    @register_baseline("my-model")
+    # my_package/model.py
+    from benchmark.interfaces import Baseline
+
     class MyModel(Baseline): ...
+
+A module may also register at import with :func:`register_baseline` (the built-ins do,
+so a class is usable before any lookup); the entry point then just imports it.
 """
 
 from __future__ import annotations
 
-import importlib
 import importlib.metadata
-import pkgutil
 import re
 from collections.abc import Callable, Iterator
-from typing import TYPE_CHECKING, Generic, TypeVar
+from typing import Generic, TypeVar
 
+from benchmark.interfaces import AssemblyTask, Baseline, Policy, Task
 from builder.errors import Assembly2DError, UnknownNameError
 
-if TYPE_CHECKING:
-    from baselines.base import Baseline
-    from benchmark.tasks import Task
+#: Entry-point groups the registries load.
+TASK_GROUP, BASELINE_GROUP = "assembly2d.tasks", "assembly2d.baselines"
 
 T = TypeVar("T")
 
@@ -125,51 +133,55 @@ class Registry(Generic[T]):
         return len(self._items)
 
 
-def _load_tasks() -> None:
-    importlib.import_module("benchmark.tasks")
-    importlib.import_module("benchmark.assembly")
+def _entry_point_loader(group: str) -> Callable[[], None]:
+    """A loader that registers every entry point of ``group`` under its name."""
 
+    def load() -> None:
+        for ep in sorted(importlib.metadata.entry_points(group=group), key=lambda e: e.name):
+            registry = TASKS if group == TASK_GROUP else BASELINES
+            try:
+                obj = ep.load()
+            except Exception as e:  # a broken plugin names itself, it doesn't hide others
+                raise RegistryError(f"{group} entry point {ep.name!r} ({ep.value}): {e}") from e
+            have = registry._items.get(ep.name)
+            if have is None:
+                if registry is BASELINES and getattr(obj, "name", "") in ("", ep.name):
+                    obj.name = ep.name
+                registry.register(ep.name, obj)
+            elif have is not obj:
+                raise RegistryError(
+                    f"{group} entry point {ep.name!r} ({ep.value}) is not the object "
+                    f"registered under that name ({have!r})"
+                )
 
-def _load_baselines() -> None:
-    import baselines
-
-    helpers = getattr(baselines, "HELPER_MODULES", frozenset())
-    for mod in sorted(pkgutil.iter_modules(baselines.__path__), key=lambda m: m.name):
-        if not mod.name.startswith("_") and mod.name not in helpers:
-            importlib.import_module(f"baselines.{mod.name}")
-    for ep in importlib.metadata.entry_points(group="assembly2d.baselines"):
-        ep.load()
+    return load
 
 
 def _is_task(obj: object) -> bool:
-    from benchmark.assembly import AssemblyTask
-    from benchmark.tasks import Task
-
     return isinstance(obj, (Task, AssemblyTask))
 
 
 def _is_baseline(obj: object) -> bool:
-    from baselines.base import Baseline, Policy
-
     return isinstance(obj, type) and issubclass(obj, (Baseline, Policy))
 
 
 TASKS: Registry[Task] = Registry(
-    "task", _is_task, "a benchmark.tasks.Task or benchmark.assembly.AssemblyTask instance",
-    _load_tasks,
+    "task", _is_task, "a benchmark.interfaces.Task or AssemblyTask instance",
+    _entry_point_loader(TASK_GROUP),
 )
 BASELINES: Registry[type[Baseline]] = Registry(
-    "baseline", _is_baseline, "a subclass of baselines.base.Baseline or Policy", _load_baselines
+    "baseline", _is_baseline, "a subclass of benchmark.interfaces.Baseline or Policy",
+    _entry_point_loader(BASELINE_GROUP),
 )
 
 
 def register_task(task):
-    """Register a :class:`benchmark.tasks.Task` instance under ``task.name``."""
+    """Register a :class:`benchmark.interfaces.Task` instance under ``task.name``."""
     return TASKS.register(task.name, task)
 
 
 def register_baseline(name: str):
-    """Class decorator: register a :class:`baselines.base.Baseline` subclass as ``name``."""
+    """Class decorator: register a :class:`~benchmark.interfaces.Baseline` subclass as ``name``."""
 
     def deco(cls):
         cls.name = name

@@ -25,7 +25,7 @@ Beside a result, ``<stem>.curves.json`` holds the training curves and
 
 Undefined values (e.g. AUROC of a single-class subset) are ``null``.
 
-Assembly tasks (:mod:`benchmark.assembly`) write the same envelope with
+Assembly tasks (:mod:`benchmark.assembly_tasks`) write the same envelope with
 ``task_kind = "assembly"``::
 
     metrics      {success_rate|correct_connection_rate|episode_length|return|dead_end_rate|
@@ -47,6 +47,7 @@ import subprocess
 import tempfile
 from pathlib import Path
 
+from benchmark.metrics import ASSEMBLY_METRICS, METRICS
 from builder.errors import Assembly2DError
 
 SCHEMA_VERSION = 1
@@ -167,12 +168,7 @@ def validate(record: dict, where: str) -> None:
     missing = [k for k in REQUIRED + REQUIRED_BY_KIND[kind] if k not in record]
     if missing:
         raise ResultsError(f"{where}: missing fields {', '.join(missing)}")
-    if kind == "assembly":
-        from benchmark.assembly import METRICS
-    else:
-        from benchmark.metrics import METRICS
-
-    for k in METRICS:
+    for k in ASSEMBLY_METRICS if kind == "assembly" else METRICS:
         m = record["metrics"].get(k)
         if not isinstance(m, dict) or "value" not in m or "ci95" not in m:
             raise ResultsError(f"{where}: metrics.{k} must be an object with value and ci95")

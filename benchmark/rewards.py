@@ -40,7 +40,7 @@ evaluate candidate actions without side effects (:meth:`AssembleEnv.peek`).
     ``phi(s)`` is a conformity model's score in [0, 1] of the state's point cloud
     (``n_points`` sampled by :func:`builder.pointcloud.sample_state` from
     ``rng_for("learned2d", furniture, state key)``) against the goal drawing, through
-    the benchmark's :class:`baselines.base.Baseline` interface (``predict`` on a pair
+    the benchmark's :class:`benchmark.interfaces.Baseline` interface (``predict`` on a pair
     set of one drawing and the clouds). Any registered conformity baseline works
     (``model="silhouette"`` is training-free); one that trains needs ``checkpoint``
     (e.g. ``assemblerl2d`` with the ``model.pt`` an ``evaluate`` run saved).
@@ -336,7 +336,7 @@ class Learned2D(RewardProvider):
         device: str = "cpu",
     ):
         super().__init__(furniture, goal=goal, bonus=bonus)
-        from baselines.base import Baseline
+        from benchmark.interfaces import Baseline
         from benchmark.registry import get_baseline
 
         if goal is None:

@@ -65,7 +65,7 @@ def score_record(
 ) -> dict:
     """The result record of scores on a task's evaluated pairs (metrics computed here).
 
-    ``training``: a baseline's :meth:`~baselines.base.Baseline.training_report`, kept as
+    ``training``: a baseline's :meth:`~benchmark.interfaces.Baseline.training_report`, kept as
     the record's ``training`` field; its throughput goes to ``timings`` as
     ``train_pairs_per_s`` (a rate: not part of ``total_s``).
     """

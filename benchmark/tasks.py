@@ -29,18 +29,14 @@ Both tasks train on ``train`` and are evaluated on ``test`` (unseen furniture).
 
 from __future__ import annotations
 
-import abc
-
 import numpy as np
 import pandas as pd
 
-from benchmark.data import BenchmarkData, PairSet
+from benchmark.data import BenchmarkData
+from benchmark.interfaces import PAIR_COLUMNS, Task  # noqa: F401 - re-exported
 from benchmark.registry import register_task
-from builder import schema
-from builder.errors import DatasetError, UnknownNameError
+from builder.errors import DatasetError
 from builder.geometry import rng_for
-
-PAIR_COLUMNS = [f.name for f in schema.PAIRS]
 
 
 def hard_mask(frame: pd.DataFrame) -> np.ndarray:
@@ -54,56 +50,6 @@ def hard_mask(frame: pd.DataFrame) -> np.ndarray:
     if not (hard & pos).any():
         hard |= pos
     return hard
-
-
-class Task(abc.ABC):
-    """A conformity task: a named, deterministic pair list per split."""
-
-    name: str = ""
-    description: str = ""
-    kind: str = "conformity"
-    train_split: str = "train"
-    eval_split: str = "test"
-
-    @abc.abstractmethod
-    def build(self, data: BenchmarkData, split: str) -> pd.DataFrame:
-        """The split's pairs, columns :data:`PAIR_COLUMNS` (any order of rows)."""
-
-    def pairs(self, data: BenchmarkData, split: str) -> PairSet:
-        """The split's pairs as a :class:`PairSet`, validated, sorted by ``pair_id``, memoized."""
-        if split not in schema.SPLITS:
-            raise UnknownNameError("split", split, schema.SPLITS)
-        key = ("task", self.name, split)
-        if key not in data.memo:
-            frame = self.build(data, split)
-            _validate(frame, f"{data.root}: task {self.name!r}, split {split!r}")
-            data.memo[key] = PairSet(data, frame[PAIR_COLUMNS], task=self.name, split=split)
-        return data.memo[key]
-
-    def __repr__(self) -> str:
-        return f"<task {self.name}>"
-
-
-def _validate(frame: pd.DataFrame, where: str) -> None:
-    missing = [c for c in PAIR_COLUMNS if c not in frame.columns]
-    if missing:
-        raise DatasetError(f"{where}: pairs lack columns {', '.join(missing)}")
-    if frame.empty:
-        raise DatasetError(f"{where}: no pairs")
-    dup = frame["pair_id"][frame["pair_id"].duplicated()]
-    if len(dup):
-        raise DatasetError(f"{where}: {len(dup)} duplicate pair ids, e.g. {dup.iloc[0]!r}")
-    labels = frame["label"].to_numpy()
-    if not np.isin(labels, (0, 1)).all():
-        raise DatasetError(f"{where}: labels other than 0/1")
-    kinds = frame["negative_kind"]
-    bad = kinds[~kinds.isin(schema.PAIR_KINDS)]
-    if len(bad):
-        raise DatasetError(f"{where}: unknown negative_kind {bad.iloc[0]!r}")
-    if ((labels == 1) != (kinds == "positive").to_numpy()).any():
-        raise DatasetError(f"{where}: label 1 iff negative_kind 'positive' does not hold")
-    if labels.min() == labels.max():
-        raise DatasetError(f"{where}: pairs of one label only")
 
 
 class Conformity(Task):

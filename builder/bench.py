@@ -17,7 +17,7 @@ import numpy as np
 
 from builder.versions import V1_SPLITS
 
-#: The 16 furniture of dataset version 1.0.0 (DESIGN.md, "Version 1.0.0").
+#: The 16 furniture of dataset version 1.0.0 (docs/design.md, "Versions").
 V1_FURNITURE: tuple[str, ...] = tuple(
     fid for splits in V1_SPLITS.values() for ids in splits.values() for fid in ids
 )

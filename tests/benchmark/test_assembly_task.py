@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from benchmark import assembly, leaderboard
+from benchmark import assembly_tasks, leaderboard
 from benchmark.budget import get_budget
 from benchmark.cli import main
 from benchmark.results import load_results, validate
@@ -29,7 +29,8 @@ SMALL = ["chair_bernhard_0146", "table_lack_0825"]
 @pytest.fixture(scope="module")
 def records(tmp_path_factory):
     out = tmp_path_factory.mktemp("asm-results")
-    recs = [assembly.run_one("assembly-thesis", p, 0, SMOKE, "cpu", assets=ASSETS,
+    recs = [assembly_tasks.run_one("assembly-thesis", p, 0, SMOKE, "cpu",
+                                   assets=ASSETS,
                              furniture=SMALL, episodes=4, results_dir=out)
             for p in ("random-policy", "greedy-oracle3d")]
     return out, recs
@@ -54,10 +55,12 @@ def test_records_follow_the_results_schema(records):
 
 def test_same_seed_same_result(records):
     _, (rnd, _) = records
-    again = assembly.run_one("assembly-thesis", "random-policy", 0, SMOKE, "cpu", assets=ASSETS,
+    again = assembly_tasks.run_one("assembly-thesis", "random-policy", 0, SMOKE, "cpu",
+                                   assets=ASSETS,
                              furniture=SMALL, episodes=4, results_dir=None)
     assert again["episodes"] == rnd["episodes"]
-    other = assembly.run_one("assembly-thesis", "random-policy", 1, SMOKE, "cpu", assets=ASSETS,
+    other = assembly_tasks.run_one("assembly-thesis", "random-policy", 1, SMOKE, "cpu",
+                                   assets=ASSETS,
                              furniture=SMALL, episodes=4, results_dir=None)
     assert other["episodes"] != rnd["episodes"]
 
@@ -113,7 +116,8 @@ def test_bench_env_command(capsys):
 
 @pytest.mark.slow
 def test_ppo_smoke_trains_and_acts(tmp_path):
-    rec = assembly.run_one("assembly-thesis", "ppo-oracle3d", 0, SMOKE, "cpu", assets=ASSETS,
+    rec = assembly_tasks.run_one("assembly-thesis", "ppo-oracle3d", 0, SMOKE, "cpu",
+                                   assets=ASSETS,
                            furniture=["chair_bernhard_0146"], episodes=2, results_dir=tmp_path)
     validate(rec, "ppo")
     cfg = rec["baseline_config"]["per_furniture"]["chair_bernhard_0146"]

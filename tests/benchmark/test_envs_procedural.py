@@ -10,7 +10,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import benchmark  # noqa: F401 - registers the environment
-from benchmark import assembly
+from benchmark import assembly_tasks
 from benchmark.budget import get_budget
 from benchmark.envs import ENV_ID, AssembleEnv
 from benchmark.results import validate
@@ -61,7 +61,7 @@ def test_greedy_oracle_assembles_and_random_is_seeded(table):
 
 
 def test_harness_without_assets(tmp_path):
-    rec = assembly.run_one("assembly-thesis", "random-policy", 0, get_budget("smoke"), "cpu",
+    rec = assembly_tasks.run_one("assembly-thesis", "random-policy", 0, get_budget("smoke"), "cpu",
                            furniture=[FID], episodes=2, results_dir=tmp_path)
     validate(rec, "procedural")
     assert rec["dataset"]["furniture"] == [FID] and rec["metrics"]["n_episodes"] == 2

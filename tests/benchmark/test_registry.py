@@ -1,6 +1,6 @@
 import pytest
 
-from baselines.base import Baseline
+from benchmark.interfaces import Baseline
 from benchmark.registry import BASELINES, TASKS, Registry, RegistryError
 from builder.errors import Assembly2DError, UnknownNameError
 

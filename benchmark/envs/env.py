@@ -1,35 +1,23 @@
-"""The assembly task as a Gymnasium environment: ``assembly2d/Assemble-v0``.
+"""The assembly environment: :class:`AssembleEnv` (``assembly2d/Assemble-v0``).
 
-Registered when :mod:`benchmark` is imported::
-
-    import gymnasium, benchmark
-    env = gymnasium.make("assembly2d/Assemble-v0", furniture="chair_ivar_0668",
-                         assets="../shared/assets/ikea-furniture", reward="oracle3d")
-
-The attach semantics are the dataset's (:class:`builder.space.MemoizedSpace`):
-the same attach options, snapping to target slots, interchangeable parts,
-interpenetration test and state identity, so an episode's states are dataset states
-(``info["state_id"]`` is the dataset's state id for the same geometry).
+Over ~600 lines because it is one class: the observation, action and reward
+semantics, documented in its docstring, and the incremental action-mask bookkeeping
+that keeps a step fast all belong to the environment.
 """
-
 from __future__ import annotations
-
-import hashlib
-from collections import OrderedDict
-from dataclasses import dataclass
-from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from benchmark.envs.actions import ActionSpec, InvalidActionError
+from benchmark.envs.goals import goal_drawing
 from builder import geometry
-from builder.errors import Assembly2DError, ConfigError
+from builder.errors import ConfigError
 from builder.loading import load_furniture
 from builder.space import MemoizedSpace
 from builder.states import CORRECT, AssemblyNode, AssemblyState, Attach, EnumerationConfig
 
-ENV_ID = "assembly2d/Assemble-v0"
 #: Node features of the graph observation (columns of ``obs["nodes"]``).
 NODE_FEATURES = (
     "placed", "seed", "group", "area_share",
@@ -40,46 +28,6 @@ NODE_FEATURES = (
 OBSERVE_ALL = ("graph", "points", "goal")
 #: Bound of unit-vector components in the spaces (float32 round-off may pass 1).
 _UNIT = 1.0 + 1e-4
-_GOALS: OrderedDict = OrderedDict()  # goal drawings, shared by envs of one furniture
-_GOALS_MAX = 64
-
-
-class InvalidActionError(Assembly2DError, TypeError):
-    """An action that is not an integer at all (out-of-range integers get a penalty)."""
-
-
-@dataclass(frozen=True)
-class ActionSpec:
-    """One entry of a furniture's fixed action list: attach ``part`` onto ``to``.
-
-    ``site_to``/``site_part`` index ``Furniture.sites`` (``-1``: along a weld pair
-    without mating connectors, at the assembled relative pose); ``angle`` in degrees
-    about the site's up axis; ``flip_*``: the site frame turned upside down (face
-    landmarks); ``option`` is the attach option's own label (``correct`` = a mating
-    connector pair; which slot it reaches, if any, depends on the state).
-    """
-
-    index: int
-    to: int
-    part: int
-    site_to: int
-    site_part: int
-    angle: float
-    flip_to: bool
-    flip_part: bool
-    option: str
-
-    def describe(self, furniture) -> dict:
-        def site(i):
-            return "weld" if i < 0 else furniture.sites[i].name
-
-        return {
-            "index": self.index, "to": self.to, "to_name": furniture.parts[self.to].name,
-            "part": self.part, "part_name": furniture.parts[self.part].name,
-            "site_to": site(self.site_to), "site_part": site(self.site_part),
-            "angle": self.angle, "flip_to": self.flip_to, "flip_part": self.flip_part,
-            "option": self.option,
-        }
 
 
 def load(furniture, assets=None):
@@ -90,30 +38,6 @@ def load(furniture, assets=None):
     if not hasattr(furniture, "parts") or not hasattr(furniture, "groups"):
         raise ConfigError(f"furniture must be an id or a Furniture, got {furniture!r}")
     return furniture
-
-
-def _geometry_digest(f) -> str:
-    h = hashlib.sha256(f.id.encode())
-    for p in f.parts:
-        h.update(np.ascontiguousarray(p.vertices, np.float64).tobytes())
-        h.update(np.ascontiguousarray(p.faces, np.int64).tobytes())
-        h.update(np.ascontiguousarray(p.target, np.float64).tobytes())
-    return h.hexdigest()
-
-
-def goal_drawing(f, azimuth: float, size: int) -> np.ndarray:
-    """The manual view of the complete furniture, ``(size, size) uint8``, memoized."""
-    from builder.render import render_furniture
-
-    key = (_geometry_digest(f), float(azimuth), int(size))
-    img = _GOALS.get(key)
-    if img is None:
-        img = render_furniture(f, float(azimuth), size=int(size))
-        img.setflags(write=False)
-        _GOALS[key] = img
-        while len(_GOALS) > _GOALS_MAX:
-            _GOALS.popitem(last=False)
-    return img
 
 
 class AssembleEnv(gym.Env):
@@ -613,141 +537,3 @@ class AssembleEnv(gym.Env):
 def make_env(furniture, **kwargs) -> AssembleEnv:
     """``AssembleEnv(furniture, **kwargs)`` without Gymnasium's wrappers."""
     return AssembleEnv(furniture, **kwargs)
-
-
-def episode_path(root: str | Path, furniture_id: str, episode: int) -> Path:
-    return Path(root) / f"{furniture_id}__ep{episode:03d}.mcap"
-
-
-#: JSON schema of the step channel of recorded episodes.
-EPISODE_STEP_SCHEMA = {
-    "title": "assembly2d.AssembleStep",
-    "description": "One step of an assembly episode: the action taken, its reward and outcome",
-    "type": "object",
-    "properties": {
-        "timestamp": {"type": "object"},
-        "step": {"type": "integer", "minimum": 0},
-        "action": {"type": ["integer", "null"]},
-        "attach": {"type": ["object", "null"]},
-        "reward": {"type": ["number", "null"]},
-        "terminated": {"type": "boolean"},
-        "truncated": {"type": "boolean"},
-        "invalid_action": {"type": "boolean"},
-        "success": {"type": "boolean"},
-        "correct_connections": {"type": "integer"},
-        "wrong_connections": {"type": "integer"},
-        "n_placed": {"type": "integer"},
-        "state_id": {"type": "string"},
-        "kind": {"type": "string"},
-        "family": {"type": ["string", "null"]},
-        "potential": {"type": "number"},
-        "reward_terms": {"type": "object"},
-    },
-    "required": ["timestamp", "step"],
-}
-
-
-class RecordEpisodes(gym.Wrapper):
-    """Write episodes of an :class:`AssembleEnv` as MCAP files, openable in Foxglove.
-
-    One file per episode, ``folder/<furniture>__ep<k>.mcap`` (``k`` counts resets from
-    0), written atomically when the episode ends (or on :meth:`close`). Channels under
-    ``/episode``: ``drawing`` (the goal, ``foxglove.CompressedImage``, at 0 s),
-    ``pointcloud`` (the state's cloud after each step, ``foxglove.PointCloud``; the
-    observed one, or sampled from ``rng_for("record", ...)`` if the environment does
-    not observe points) and ``step`` (:data:`EPISODE_STEP_SCHEMA`: action, the attach
-    it names, reward, outcome); step ``i`` is at ``i`` seconds (0: after reset).
-
-    Parameters
-    ----------
-    env : AssembleEnv (possibly wrapped)
-    folder : path
-    episodes : collection of int, optional
-        Reset indices to record (default: every episode).
-    metadata : dict, optional
-        Extra MCAP metadata (strings).
-    """
-
-    def __init__(self, env, folder, episodes=None, metadata: dict | None = None):
-        super().__init__(env)
-        self.folder = Path(folder)
-        self.episodes = None if episodes is None else set(int(e) for e in episodes)
-        self.metadata = {str(k): str(v) for k, v in (metadata or {}).items()}
-        self._index = -1
-        self._frames: list | None = None
-        self.written: list[Path] = []
-
-    def reset(self, **kwargs):
-        self._flush()
-        obs, info = self.env.reset(**kwargs)
-        self._index += 1
-        self._seed = kwargs.get("seed")
-        if self.episodes is None or self._index in self.episodes:
-            self._frames = []
-            self._add(obs, info, action=None, reward=None, terminated=False, truncated=False)
-        return obs, info
-
-    def step(self, action):
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        if self._frames is not None:
-            index = self.env.unwrapped._index(action)
-            self._add(obs, info, action=index, reward=float(reward),
-                      terminated=bool(terminated), truncated=bool(truncated))
-            if terminated or truncated:
-                self._flush()
-        return obs, reward, terminated, truncated, info
-
-    def close(self):
-        self._flush()
-        return super().close()
-
-    def _add(self, obs, info, **fields) -> None:
-        env = self.env.unwrapped
-        if "points" in obs:
-            pts, nrm = obs["points"][:, :3], obs["points"][:, 3:]
-        else:
-            from builder.pointcloud import sample_state
-
-            rng = geometry.rng_for("record", env.furniture.id, self._index, len(self._frames))
-            pts, nrm = sample_state(env.furniture, env.state, 2048, rng)
-        action = fields["action"]
-        attach = None
-        if action is not None and not info["invalid_action"]:
-            attach = env.describe_action(action)
-            # an interchangeable sibling may be the part placed (see AssemblySpace.place)
-            attach["placed_part"] = info["placed_part"]
-            attach["placed_part_name"] = env.furniture.parts[info["placed_part"]].name
-        self._frames.append((np.array(pts), np.array(nrm), {
-            **fields,
-            "attach": attach,
-            **{k: info[k] for k in ("invalid_action", "success", "correct_connections",
-                                    "wrong_connections", "n_placed", "state_id", "kind",
-                                    "potential", "reward_terms")},
-            "family": info.get("family"),
-        }))
-
-    def _flush(self) -> None:
-        if not self._frames:
-            self._frames = None
-            return
-        from builder.render import encode_png
-        from builder.sequence import EpisodeWriter
-
-        env = self.env.unwrapped
-        f = env.furniture
-        path = episode_path(self.folder, f.id, self._index)
-        meta = {
-            "furniture": f.id, "class": f.cls, "license": f.license, "env": ENV_ID,
-            "reward": env.reward_name, "reset_seed": str(self._seed),
-            "n_actions": str(env.action_space.n),
-            "frame": "normalized frame of the complete furniture (longest side 0.5 m, +z up)",
-            **self.metadata,
-        }
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with EpisodeWriter(path, "/episode", EPISODE_STEP_SCHEMA, meta) as out:
-            out.drawing(encode_png(np.ascontiguousarray(env.goal)), 0.0)
-            for i, (pts, nrm, fields) in enumerate(self._frames):
-                out.pointcloud(pts, nrm, float(i))
-                out.step(i, **fields)
-        self.written.append(path)
-        self._frames = None

@@ -1,7 +1,7 @@
 """The assembly tasks: policies assemble furniture in :class:`benchmark.envs.AssembleEnv`.
 
 ``assembly``
-    The version-1 test furniture (DESIGN.md, "Version 1.0.0"): bookcase_hensvik_0565,
+    The version-1 test furniture (docs/design.md, "Versions"): bookcase_hensvik_0565,
     chair_balser_0115, table_benno_0141, table_dalom_0267.
 ``assembly-thesis``
     chair_ivar_0668 alone, the thesis' RL experiment.
@@ -11,7 +11,7 @@ dataset. Protocol, per (task, policy, seed): for each furniture a fresh policy (
 on that furniture when it trains, as in AssembleRL: the action list is the
 furniture's own), then :data:`EPISODES` episodes; episode ``k`` resets the
 environment with ``stable_seed("assembly", task, seed, furniture, k)``. The
-environment is built with the policy's reward (:attr:`baselines.base.Policy.reward`);
+environment is built with the policy's reward (:attr:`benchmark.interfaces.Policy.reward`);
 the metrics do not depend on it:
 
 - ``success_rate``: episodes ending complete and correct (every part placed, each
@@ -34,45 +34,30 @@ from __future__ import annotations
 import hashlib
 import json
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from benchmark import results
 from benchmark.budget import Budget
+from benchmark.interfaces import AssemblyTask, Policy
+from benchmark.metrics import ASSEMBLY_METRICS
 from benchmark.registry import get_baseline, get_task, register_task
 from builder.errors import ConfigError
 from builder.geometry import rng_for, stable_seed
 from builder.versions import V1_SPLITS
 
-#: The version-1 test split (DESIGN.md), from the version config.
+#: The version-1 test split, from the version config (docs/design.md, "Versions").
 V1_TEST = tuple(sorted(i for c in V1_SPLITS.values() for i in c["test"]))
 THESIS = ("chair_ivar_0668",)
 #: Episodes per furniture and seed.
 EPISODES = {"smoke": 3, "cpu": 20, "full": 100}
-METRICS = ("success_rate", "correct_connection_rate", "episode_length", "return",
-           "dead_end_rate", "invalid_rate")
+METRICS = ASSEMBLY_METRICS
 #: Episode field behind each metric.
 _FIELD = {"success_rate": "success", "correct_connection_rate": "correct_rate",
           "episode_length": "length", "return": "return", "dead_end_rate": "dead_end",
           "invalid_rate": "invalid_share"}
 DATASET_NAME = "assembly2d-env"
-
-
-@dataclass(frozen=True)
-class AssemblyTask:
-    """An assembly task: furniture to assemble and the environment's settings."""
-
-    name: str
-    description: str
-    furniture: tuple[str, ...]
-    split: str
-    kind: str = "assembly"
-    env_kwargs: dict = field(default_factory=dict)
-
-    def __repr__(self) -> str:
-        return f"<task {self.name}>"
 
 
 ASSEMBLY = register_task(AssemblyTask(
@@ -212,7 +197,6 @@ def run_one(
     -------
     record : dict
     """
-    from baselines.base import Policy
     from benchmark.envs import ENV_ID, AssembleEnv, RecordEpisodes, load
     from builder import assets as assets_mod
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from baselines.base import Policy
+from benchmark.interfaces import Policy
 from benchmark.registry import register_baseline
 from builder.geometry import rng_for
 

@@ -1,10 +1,18 @@
-"""The interfaces every baseline implements: :class:`Baseline` (conformity) and
-:class:`Policy` (assembly).
+"""The interfaces a contributor implements: :class:`Baseline` (conformity scorers),
+:class:`Policy` (assembly policies), :class:`Task` (conformity pair lists) and
+:class:`AssemblyTask` (furniture to assemble).
+
+This module imports no implementation: the built-in baselines (package ``baselines``)
+and outside ones alike implement these classes and register through the
+``assembly2d.baselines`` entry-point group (:mod:`benchmark.registry`).
 
 A baseline is a class registered with :func:`benchmark.registry.register_baseline`;
 the harness makes one instance per (task, seed), calls :meth:`Baseline.fit` once on the
 task's training pairs (only when :attr:`Baseline.trains`) and :meth:`Baseline.predict`
 on the evaluated pairs::
+
+    from benchmark.interfaces import Baseline
+    from benchmark.registry import register_baseline
 
     @register_baseline("my-model")
     class MyModel(Baseline):
@@ -32,19 +40,25 @@ from __future__ import annotations
 
 import abc
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
+import pandas as pd
 
-from builder.errors import ConfigError
+from benchmark.budget import Budget, get_budget
+from benchmark.data import BenchmarkData, PairSet
+from builder import schema
+from builder.errors import ConfigError, DatasetError, UnknownNameError
 
 if TYPE_CHECKING:
-    from benchmark.budget import Budget
-    from benchmark.data import PairSet
     from benchmark.envs import AssembleEnv
 
+PAIR_COLUMNS = [f.name for f in schema.PAIRS]
 
+
+# ---------------------------------------------------------------------- baselines
 class Baseline(abc.ABC):
     """A conformity scorer: (drawing, point cloud) -> score in [0, 1].
 
@@ -76,8 +90,6 @@ class Baseline(abc.ABC):
         device: str = "cpu",
         options: dict[str, str] | None = None,
     ):
-        from benchmark.budget import get_budget
-
         self.seed = int(seed)
         self.budget = budget if budget is not None else get_budget("cpu")
         self.device = device
@@ -164,8 +176,6 @@ class Policy(abc.ABC):
     observe: ClassVar[tuple[str, ...]] = ("graph", "points", "goal")
 
     def __init__(self, *, seed: int = 0, budget: Budget | None = None, device: str = "cpu"):
-        from benchmark.budget import get_budget
-
         self.seed = int(seed)
         self.budget = budget if budget is not None else get_budget("cpu")
         self.device = device
@@ -186,3 +196,69 @@ class Policy(abc.ABC):
 
     def __repr__(self) -> str:
         return f"<policy {self.name} seed={self.seed}>"
+
+
+# -------------------------------------------------------------------------- tasks
+class Task(abc.ABC):
+    """A conformity task: a named, deterministic pair list per split."""
+
+    name: str = ""
+    description: str = ""
+    kind: str = "conformity"
+    train_split: str = "train"
+    eval_split: str = "test"
+
+    @abc.abstractmethod
+    def build(self, data: BenchmarkData, split: str) -> pd.DataFrame:
+        """The split's pairs, columns :data:`PAIR_COLUMNS` (any order of rows)."""
+
+    def pairs(self, data: BenchmarkData, split: str) -> PairSet:
+        """The split's pairs as a :class:`PairSet`, validated, sorted by ``pair_id``, memoized."""
+        if split not in schema.SPLITS:
+            raise UnknownNameError("split", split, schema.SPLITS)
+        key = ("task", self.name, split)
+        if key not in data.memo:
+            frame = self.build(data, split)
+            _validate(frame, f"{data.root}: task {self.name!r}, split {split!r}")
+            data.memo[key] = PairSet(data, frame[PAIR_COLUMNS], task=self.name, split=split)
+        return data.memo[key]
+
+    def __repr__(self) -> str:
+        return f"<task {self.name}>"
+
+
+def _validate(frame: pd.DataFrame, where: str) -> None:
+    missing = [c for c in PAIR_COLUMNS if c not in frame.columns]
+    if missing:
+        raise DatasetError(f"{where}: pairs lack columns {', '.join(missing)}")
+    if frame.empty:
+        raise DatasetError(f"{where}: no pairs")
+    dup = frame["pair_id"][frame["pair_id"].duplicated()]
+    if len(dup):
+        raise DatasetError(f"{where}: {len(dup)} duplicate pair ids, e.g. {dup.iloc[0]!r}")
+    labels = frame["label"].to_numpy()
+    if not np.isin(labels, (0, 1)).all():
+        raise DatasetError(f"{where}: labels other than 0/1")
+    kinds = frame["negative_kind"]
+    bad = kinds[~kinds.isin(schema.PAIR_KINDS)]
+    if len(bad):
+        raise DatasetError(f"{where}: unknown negative_kind {bad.iloc[0]!r}")
+    if ((labels == 1) != (kinds == "positive").to_numpy()).any():
+        raise DatasetError(f"{where}: label 1 iff negative_kind 'positive' does not hold")
+    if labels.min() == labels.max():
+        raise DatasetError(f"{where}: pairs of one label only")
+
+
+@dataclass(frozen=True)
+class AssemblyTask:
+    """An assembly task: furniture to assemble and the environment's settings."""
+
+    name: str
+    description: str
+    furniture: tuple[str, ...]
+    split: str
+    kind: str = "assembly"
+    env_kwargs: dict = field(default_factory=dict)
+
+    def __repr__(self) -> str:
+        return f"<task {self.name}>"
