@@ -20,11 +20,12 @@ import cv2
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from benchmark.data import LRUCache, PairSet
+from benchmark.data import PairSet
 from benchmark.interfaces import Baseline
 from benchmark.progress import track
 from benchmark.registry import register_baseline
 from builder import camera
+from builder.reader import LRUCache
 
 RES = 64
 DILATE = 3

@@ -13,46 +13,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
-import pyarrow.parquet as pq
 import torch
 from torch.utils.data import Dataset
 
-from builder import schema
-from builder.errors import DatasetError
-
-
-def _root(root: str | Path) -> Path:
-    root = Path(root)
-    if not (root / "tables" / "states.parquet").is_file():
-        raise DatasetError(f"{root}: not a built dataset (no tables/states.parquet)")
-    return root
-
-
-class _Clouds:
-    """Point clouds by state id, each shard read once (lazily)."""
-
-    def __init__(self, root: Path, states: pd.DataFrame):
-        self.root = root
-        self.where = dict(
-            zip(
-                states.state_id,
-                zip(states.pointcloud_path, states.pointcloud_row, strict=True),
-                strict=True,
-            )
-        )
-        self._shards: dict[str, tuple[np.ndarray, np.ndarray]] = {}
-
-    def get(self, state_id: str) -> tuple[np.ndarray, np.ndarray]:
-        path, row = self.where[state_id]
-        if path not in self._shards:
-            t = pq.read_table(self.root / path, columns=["points", "normals"])
-            n = schema.N_POINTS
-            pts = np.asarray(t.column("points").combine_chunks().flatten().flatten())
-            nrm = np.asarray(t.column("normals").combine_chunks().flatten().flatten())
-            self._shards[path] = (pts.reshape(-1, n, 3), nrm.reshape(-1, n, 3))
-        pts, nrm = self._shards[path]
-        return pts[row], nrm[row]
+from builder.reader import DatasetReader
 
 
 class StatesDataset(Dataset):
@@ -63,25 +27,25 @@ class StatesDataset(Dataset):
     """
 
     def __init__(self, root: str | Path, split: str | None = None):
-        self.root = _root(root)
-        states = pd.read_parquet(self.root / "tables" / "states.parquet")
+        self.reader = DatasetReader(root)
+        self.root = self.reader.root
+        states = self.reader.states
         self.states = states if split is None else states[states.split == split]
         self.states = self.states.reset_index(drop=True)
-        self._clouds = _Clouds(self.root, self.states)
 
     def __len__(self) -> int:
         return len(self.states)
 
     def __getitem__(self, i: int) -> dict:
         row = self.states.iloc[i]
-        pts, nrm = self._clouds.get(row.state_id)
+        pts, nrm = self.reader.clouds([row.state_id], normals=True)
         return {
             "state_id": row.state_id,
             "furniture_id": row.furniture_id,
             "label": int(row.label),
             "kind": row.kind,
-            "points": torch.from_numpy(pts.copy()),
-            "normals": torch.from_numpy(nrm.copy()),
+            "points": torch.from_numpy(pts[0]),
+            "normals": torch.from_numpy(nrm[0]),
         }
 
 
@@ -99,39 +63,27 @@ class PairsDataset(Dataset):
     """
 
     def __init__(self, root: str | Path, split: str, hard: bool = False):
-        import cv2
-
-        self._cv2 = cv2
-        self.root = _root(root)
-        pairs = pd.read_parquet(self.root / "tables" / "pairs.parquet")
+        self.reader = DatasetReader(root)
+        self.root = self.reader.root
+        pairs = self.reader.pairs
         pairs = pairs[pairs.split == split]
         self.pairs = (pairs[pairs.hard] if hard else pairs).reset_index(drop=True)
-        views = pd.read_parquet(self.root / "tables" / "views.parquet")
-        self.view_path = dict(zip(views.view_id, views.path, strict=True))
-        states = pd.read_parquet(self.root / "tables" / "states.parquet")
-        self._clouds = _Clouds(self.root, states)
-        self._images: dict[str, np.ndarray] = {}
 
     def __len__(self) -> int:
         return len(self.pairs)
 
     def image(self, view_id: str) -> np.ndarray:
-        if view_id not in self._images:
-            path = self.root / self.view_path[view_id]
-            img = self._cv2.imread(str(path), self._cv2.IMREAD_GRAYSCALE)
-            if img is None:
-                raise DatasetError(f"{path}: unreadable view")
-            self._images[view_id] = img
-        return self._images[view_id]
+        """The drawing of a view, ``(H, W) uint8``."""
+        return self.reader.image(view_id)
 
     def __getitem__(self, i: int) -> dict:
         row = self.pairs.iloc[i]
-        pts, nrm = self._clouds.get(row.state_id)
+        pts, nrm = self.reader.clouds([row.state_id], normals=True)
         return {
             "pair_id": row.pair_id,
             "label": int(row.label),
             "negative_kind": row.negative_kind,
             "image": torch.from_numpy(self.image(row.view_id).copy()),
-            "points": torch.from_numpy(pts.copy()),
-            "normals": torch.from_numpy(nrm.copy()),
+            "points": torch.from_numpy(pts[0]),
+            "normals": torch.from_numpy(nrm[0]),
         }
