@@ -1,6 +1,6 @@
 """assembly2d benchmark: conformity tasks, metrics with intervals, results and leaderboard,
 the interfaces baselines implement (:mod:`benchmark.interfaces`), and the assembly task's
-Gymnasium environment (``assembly2d/Assemble-v0``, :mod:`benchmark.envs`)."""
+Gymnasium environment (``assembly2d/Assemble-v1``, :mod:`benchmark.envs`)."""
 
 from benchmark.envs.registration import register_envs
 

@@ -33,7 +33,7 @@ Assembly tasks (:mod:`benchmark.assembly_tasks`) write the same envelope with
     per_class    {class: <metrics>}            per_furniture {furniture: <metrics>}
     episodes     [{furniture, class, episode, success, correct_connections, ...}]
     env          {id, reward, reward_kwargs, ...}
-    dataset      {name: "assembly2d-env", version: "Assemble-v0", fingerprint, path, furniture}
+    dataset      {name: "assembly2d-env", version: "Assemble-v1", fingerprint, path, furniture}
 """
 
 from __future__ import annotations

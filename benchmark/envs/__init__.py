@@ -1,9 +1,9 @@
-"""The assembly task as a Gymnasium environment: ``assembly2d/Assemble-v0``.
+"""The assembly task as a Gymnasium environment: ``assembly2d/Assemble-v1``.
 
 ::
 
     import gymnasium, benchmark
-    env = gymnasium.make("assembly2d/Assemble-v0", furniture="chair_ivar_0668",
+    env = gymnasium.make("assembly2d/Assemble-v1", furniture="chair_ivar_0668",
                          assets="../shared/assets/ikea-furniture", reward="oracle3d")
 
 The attach semantics are the dataset's (:class:`builder.space.MemoizedSpace`): the

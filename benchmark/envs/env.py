@@ -1,4 +1,4 @@
-"""The assembly environment: :class:`AssembleEnv` (``assembly2d/Assemble-v0``).
+"""The assembly environment: :class:`AssembleEnv` (``assembly2d/Assemble-v1``).
 
 Over ~600 lines because it is one class: the observation, action and reward
 semantics, documented in its docstring, and the incremental action-mask bookkeeping
@@ -55,7 +55,8 @@ class AssembleEnv(gym.Env):
     An action is *valid* in a state iff ``to`` is placed, ``part`` is not, the result
     is not a placement already occupied and interpenetrates no placed part beyond the
     dataset's tolerance. :meth:`action_masks` (the sb3-contrib convention) and
-    ``info["action_mask"]`` give the valid ones, ``(n,) bool``.
+    ``info["action_mask"]`` give the valid ones, ``(n,) int8`` (1 = valid), the type
+    ``Discrete.sample(mask=...)`` requires.
 
     An invalid action (masked, or an integer out of range) leaves the state unchanged,
     returns the unchanged observation and reward ``-invalid_penalty``, counts towards
@@ -78,8 +79,10 @@ class AssembleEnv(gym.Env):
     - ``points`` : ``(n_points, 6) float32``, the current state's cloud (x y z, normal)
       by :func:`builder.pointcloud.sample_state`, normalized frame, drawn from the
       episode's seed (``observe`` without ``"points"`` drops it);
-    - ``goal`` : ``(goal_size, goal_size) uint8``, the manual view of the complete
-      furniture at ``goal_azimuth`` (:func:`builder.render.render_furniture`).
+    - ``goal`` : ``(goal_size, goal_size, 1) uint8``, the manual view of the complete
+      furniture at ``goal_azimuth`` (:func:`builder.render.render_furniture`), channel
+      last as SB3's and most CNN policies' image spaces expect (``(goal_size,
+      goal_size)`` in ``Assemble-v0``).
 
     Reward
     ------
@@ -100,6 +103,17 @@ class AssembleEnv(gym.Env):
     ``family`` (``correct`` or the error family) and ``placed_part`` (the part placed:
     an interchangeable sibling of the action's part when that one lands in the
     sibling's free slot, as they are one and the same).
+
+    Version History
+    ---------------
+    - v1: ``obs["goal"]`` is ``(goal_size, goal_size, 1) uint8`` (channel last, as SB3
+      and CNN policies expect) and the action mask (:meth:`action_masks`,
+      ``info["action_mask"]``) is ``int8``, so that
+      ``env.action_space.sample(mask=env.unwrapped.action_masks())`` works. The
+      observation space changed, hence the new version; dynamics, rewards and the action
+      list are unchanged.
+    - v0: initial release (goal ``(goal_size, goal_size)``, bool mask); still
+      registered, with the v1 mask.
 
     Parameters
     ----------
@@ -145,6 +159,7 @@ class AssembleEnv(gym.Env):
         invalid_penalty: float = 0.1,
         observe: tuple[str, ...] = OBSERVE_ALL,
         max_wrong: int | None = None,
+        goal_channel: bool = True,
         render_mode: str | None = None,
     ):
         from benchmark.rewards import make_reward
@@ -173,6 +188,7 @@ class AssembleEnv(gym.Env):
             raise ConfigError(f"max_steps must be at least 1, got {max_steps}")
         self.space = MemoizedSpace(f, EnumerationConfig())
         self.goal = goal_drawing(f, self.goal_azimuth, self.goal_size)
+        self._goal_obs = self.goal[:, :, None] if goal_channel else self.goal
         self.reward_name = reward
         self.reward_kwargs = dict(reward_kwargs or {})
         self.rewarder = make_reward(reward, f, goal=self.goal, **self.reward_kwargs)
@@ -212,7 +228,7 @@ class AssembleEnv(gym.Env):
             lo[:, :3] = -reach
             obs_spaces["points"] = spaces.Box(lo, -lo, dtype=np.float32)
         if "goal" in self.observe:
-            obs_spaces["goal"] = spaces.Box(0, 255, self.goal.shape, np.uint8)
+            obs_spaces["goal"] = spaces.Box(0, 255, self._goal_obs.shape, np.uint8)
         self.observation_space = spaces.Dict(obs_spaces)
         self._static_nodes = self._part_features()
         self._node_mask = np.zeros(p, np.float32)
@@ -401,11 +417,12 @@ class AssembleEnv(gym.Env):
 
     # --------------------------------------------------------------- inspection
     def action_masks(self) -> np.ndarray:
-        """``(n_actions,) bool``: the actions valid now (sb3-contrib's MaskablePPO hook)."""
+        """``(n_actions,) int8``, 1 where an action is valid now (sb3-contrib's MaskablePPO
+        hook; int8 is what ``Discrete.sample(mask=...)`` takes)."""
         if self._mask is None:
-            m = np.zeros(self.action_space.n, bool)
+            m = np.zeros(self.action_space.n, np.int8)
             if self._node is not None and self._valid:
-                m[np.fromiter(self._valid, np.int64)] = True
+                m[np.fromiter(self._valid, np.int64)] = 1
             m.setflags(write=False)
             self._mask = m
         return self._mask.copy()
@@ -530,7 +547,7 @@ class AssembleEnv(gym.Env):
             pts, nrm = sample_state(f, self._state, self.n_points, rng)
             obs["points"] = np.concatenate([pts, nrm], axis=1).astype(np.float32)
         if "goal" in self.observe:
-            obs["goal"] = np.array(self.goal)
+            obs["goal"] = np.array(self._goal_obs)
         return obs
 
 

@@ -11,10 +11,15 @@ from __future__ import annotations
 
 import gymnasium
 
-ENV_ID = "assembly2d/Assemble-v0"
+#: The current version (see the Version History of :class:`benchmark.envs.env.AssembleEnv`).
+ENV_ID = "assembly2d/Assemble-v1"
+#: Earlier versions, still registered so old results can be reproduced: id -> kwargs.
+OLD_VERSIONS = {"assembly2d/Assemble-v0": {"goal_channel": False}}
 
 
 def register_envs() -> None:
-    """Register :data:`ENV_ID` (idempotent)."""
-    if ENV_ID not in gymnasium.registry:
-        gymnasium.register(ENV_ID, entry_point="benchmark.envs.env:AssembleEnv")
+    """Register :data:`ENV_ID` and :data:`OLD_VERSIONS` (idempotent)."""
+    for env_id, kwargs in {ENV_ID: {}, **OLD_VERSIONS}.items():
+        if env_id not in gymnasium.registry:
+            gymnasium.register(env_id, entry_point="benchmark.envs.env:AssembleEnv",
+                               kwargs=kwargs)

@@ -64,7 +64,7 @@ def test_make_by_id_with_assets_and_truncation():
     obs, info = env.reset(seed=0)
     assert set(obs) == {"nodes", "adjacency", "node_mask", "points", "goal"}
     assert obs["points"].shape == (64, 6) and obs["goal"].shape == (64, 64)
-    masked = int(np.flatnonzero(~info["action_mask"])[0])
+    masked = int(np.flatnonzero(info["action_mask"] == 0)[0])
     for k in range(3):
         obs, r, term, trunc, info = env.step(masked)
         assert not term and trunc == (k == 2) and info["invalid_action"]
@@ -145,7 +145,7 @@ def test_invalid_actions_change_nothing(furniture):
         env.step(0)
     obs, info = env.reset(seed=0)
     n = env.action_space.n
-    masked = int(np.flatnonzero(~info["action_mask"])[0])
+    masked = int(np.flatnonzero(info["action_mask"] == 0)[0])
     for bad in (masked, n, -1, np.int64(n + 5)):
         o2, r, term, trunc, i2 = env.step(bad)
         assert r == -0.25 and not term and i2["invalid_action"]

@@ -84,3 +84,34 @@ def test_learned2d_with_a_trained_checkpoint(table, synthetic_data, tmp_path):
                         reward_kwargs={"model": "assemblerl2d", "checkpoint": str(ckpt)})
     again.reset(seed=0)
     np.testing.assert_array_equal(again.peek(again.valid_actions()), rewards)
+
+
+def test_gymnasium_conventions(table):
+    """int8 mask that ``Discrete.sample`` takes; goal image (H, W, 1) uint8 (v1)."""
+    env = gym.make(ENV_ID, furniture=table, n_points=64, goal_size=64)
+    obs, info = env.reset(seed=0)
+    mask = env.unwrapped.action_masks()
+    assert mask.dtype == np.int8 and info["action_mask"].dtype == np.int8
+    space = env.observation_space["goal"]
+    assert space.shape == (64, 64, 1) and space.dtype == np.uint8 and space.contains(obs["goal"])
+    for k in range(20):
+        env.action_space.seed(k)
+        a = env.action_space.sample(mask=env.unwrapped.action_masks())
+        assert mask[a] == 1
+    _, _, _, _, info = env.step(a)
+    assert not info["invalid_action"]
+    # the old version stays registered with its old goal shape
+    old = gym.make("assembly2d/Assemble-v0", furniture=table, n_points=64, goal_size=64)
+    assert old.observation_space["goal"].shape == (64, 64)
+    assert old.reset(seed=0)[0]["goal"].shape == (64, 64)
+
+
+def test_gymnasium_entry_point_registers_the_env():
+    """The ``gymnasium.envs`` entry point (loaded by Gymnasium releases with plugins)."""
+    from importlib.metadata import entry_points
+
+    (ep,) = [e for e in entry_points(group="gymnasium.envs") if e.name == "assembly2d"]
+    register = ep.load()
+    gym.registry.pop(ENV_ID, None)
+    register()
+    assert ENV_ID in gym.registry and gym.spec(ENV_ID).entry_point.startswith("benchmark.envs")
