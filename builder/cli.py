@@ -75,8 +75,10 @@ def _cmd_procedural(args) -> int:
             spec = r["source"].removeprefix("procedural:").split("index=")[0].rstrip("?&")
             print(f"{r['id']}  {r['parts']:2d} parts  {w:.2f}x{d:.2f}x{h:.2f} m  {spec}")
     if args.sheet:
+        from builder import sheets
+
         n_sheet = min(args.n, 48)
-        for path in procedural.write_class_sheets(args.sheet, classes, n=n_sheet, seed=args.seed):
+        for path in sheets.write_class_sheets(args.sheet, classes, n=n_sheet, seed=args.seed):
             print(f"wrote {path}", file=sys.stderr)
     return 0
 
@@ -128,9 +130,9 @@ def _cmd_sheet(args) -> int:
 
     render.check_size(args.size)
     if args.cls:
-        from builder import procedural
+        from builder import sheets
 
-        sheet = procedural.class_sheet(args.cls, n=args.n, seed=args.seed)
+        sheet = sheets.class_sheet(args.cls, n=args.n, seed=args.seed)
         render.write_png(args.out, np.ascontiguousarray(sheet))
         print(args.out)
         return 0

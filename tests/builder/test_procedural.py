@@ -235,14 +235,36 @@ def test_cli_lists_procedural_furniture(capsys):
     assert load_furniture("bench_proc_0002").source == _gen("bench", 2).source
 
 
-def test_class_sheet(tmp_path):
-    pytest.importorskip("builder.render", reason="the renderer (builder/render.py) is not here yet")
-    sheet = procedural.class_sheet("stool", n=4, cols=2, size=64)
-    assert sheet.dtype == np.uint8 and sheet.ndim == 2
-    assert sheet.shape[1] == 2 * 64 and sheet.shape[0] > 2 * 64
-    assert (sheet < 128).any() and (sheet == 255).mean() > 0.5  # black lines on white
-    paths = procedural.write_class_sheets(tmp_path, classes=("bench",), n=2, size=64)
-    assert [p.name for p in paths] == ["bench.png"] and paths[0].stat().st_size > 0
+def test_design_registry_order_is_the_dataset_contract():
+    # ids name (class, index) and design_of cycles in this order: a reorder changes datasets
+    assert procedural.CLASSES == ("table", "chair", "bookcase", "stool", "bench", "desk", "cabinet")
+    assert dict(procedural.DESIGNS) == {
+        "table": ("4-leg", "pedestal", "trestle"),
+        "chair": ("4-leg", "side-frame"),
+        "bookcase": ("carcass",),
+        "stool": ("4-leg", "splayed"),
+        "bench": ("4-leg", "slab", "trestle"),
+        "desk": ("panel", "4-leg", "pedestal"),
+        "cabinet": ("door", "drawer"),
+    }
+    assert [procedural.design_of("desk", i) for i in range(4)] == [
+        "panel",
+        "4-leg",
+        "pedestal",
+        "panel",
+    ]
+    with pytest.raises(TypeError):
+        procedural.DESIGNS["table"] = ()  # a read-only view of the registry
+
+
+def test_design_decorator_rejects_unknown_class_and_duplicates():
+    from builder.procedural import registry
+
+    with pytest.raises(ValueError, match="unknown class"):
+        registry.design("sofa", "3-seat")(lambda b, r: None)
+    with pytest.raises(ValueError, match="registered twice"):
+        registry.design("table", "4-leg")(lambda b, r: None)
+    assert procedural.DESIGNS["table"] == ("4-leg", "pedestal", "trestle")
 
 
 def test_site_names_parse_like_ikea_sites():
