@@ -109,29 +109,15 @@ def _cmd_render(args) -> int:
     return 0
 
 
-def _sheet_states(furniture, n_negatives: int = 3):
-    """The complete state and a few negatives, chosen deterministically."""
-    from builder.states import COMPLETE, INCOMPLETE, MISASSEMBLED, enumerate_states
-
-    states = sorted(enumerate_states(furniture).states, key=lambda s: s.id)
-    complete = [s for s in states if s.kind == COMPLETE][:1]
-    incomplete = sorted(
-        (s for s in states if s.kind == INCOMPLETE), key=lambda s: (-s.n_placed, s.id)
-    )[:1]
-    mis = [s for s in states if s.kind == MISASSEMBLED]
-    step = max(1, len(mis) // max(1, n_negatives - len(incomplete)))
-    return complete + incomplete + mis[::step][: n_negatives - len(incomplete)]
-
-
 def _cmd_sheet(args) -> int:
     import numpy as np
 
     from builder import render
 
     render.check_size(args.size)
-    if args.cls:
-        from builder import sheets
+    from builder import sheets
 
+    if args.cls:
         sheet = sheets.class_sheet(args.cls, n=args.n, seed=args.seed)
         render.write_png(args.out, np.ascontiguousarray(sheet))
         print(args.out)
@@ -141,20 +127,7 @@ def _cmd_sheet(args) -> int:
 
         raise ConfigError("sheet needs a FURNITURE_ID or --class CLASS")
     f = load_furniture(args.furniture, args.assets)
-    size = args.size
-    r = render.LineRenderer.from_furniture(f)
-    from builder.camera import Camera
-
-    tiles = [(r.render(Camera(float(a), size=size)), f"azimuth {a}") for a in args.azimuths]
-    rows = [tiles[i : i + 4] for i in range(0, len(tiles), 4)]
-    state_tiles = []
-    for s in _sheet_states(f):
-        img = render.LineRenderer.from_furniture(f, s.pose_map()).render(
-            Camera(float(args.azimuths[0]), size=size)
-        )
-        state_tiles.append((img, f"{s.kind}: {s.id.removeprefix(f.id + '-')}"))
-    rows += [state_tiles[i : i + 4] for i in range(0, len(state_tiles), 4)]
-    sheet = render.contact_sheet(rows, title=f"{f.id} ({f.cls}, {f.n_parts} parts)")
+    sheet = sheets.furniture_sheet(f, args.azimuths, size=args.size)
     render.write_png(args.out, np.ascontiguousarray(sheet))
     print(args.out)
     return 0

@@ -20,3 +20,21 @@ def test_cli_procedural_sheet_writes_one_png_per_class(tmp_path, capsys):
     assert cli.main(["procedural", "--class", "stool", "-n", "2", "--sheet", str(tmp_path)]) == 0
     assert sorted(p.name for p in tmp_path.iterdir()) == ["stool.png"]
     assert "wrote" in capsys.readouterr().err
+
+
+def test_furniture_sheet_rows_of_azimuths_then_states(tmp_path):
+    import cv2
+
+    from builder import cli, procedural
+
+    f = procedural.load("bench_proc_0001")
+    picked = sheets.sheet_states(f)
+    assert picked[0].kind == "complete" and 1 < len(picked) <= 4
+    assert [s.id for s in sheets.sheet_states(f)] == [s.id for s in picked]  # deterministic
+    sheet = sheets.furniture_sheet(f, [0, 90, 180, 270, 45], size=64)
+    assert sheet.dtype == np.uint8 and sheet.shape[1] == 4 * 64
+    assert sheet.shape[0] > 3 * 64  # two rows of azimuths, one of states, a title
+    out = tmp_path / "s.png"
+    args = ["sheet", f.id, "--azimuths", "0", "90", "180", "270", "45", "--size", "64"]
+    assert cli.main([*args, "--out", str(out)]) == 0
+    assert np.array_equal(cv2.imread(str(out), cv2.IMREAD_UNCHANGED), sheet)
