@@ -6,4 +6,4 @@ finding a baseline never imports torch.
 """
 
 #: Modules of this package that register no baseline (skipped by the registry).
-HELPER_MODULES = frozenset({"models", "ppfnet", "pointnet2", "pretrain", "training"})
+HELPER_MODULES = frozenset({"models", "ppfnet", "pointnet2", "pretrain", "training", "bench"})

@@ -87,7 +87,7 @@ class Settings:
     pointnet2_ratios, pointnet2_k :
         PointNet++ centroid fractions and ball size.
     threads : int or None
-        torch CPU threads (``None``: torch's default); ``ASSEMBLY2D_TORCH_THREADS``
+        torch CPU threads (``None``: the cores, :func:`cpu_cores`); ``ASSEMBLY2D_TORCH_THREADS``
         overrides. Results are reproducible for a fixed thread count.
     eval_batch : int
         Batch size of feature extraction at inference.
@@ -114,10 +114,11 @@ SETTINGS: dict[str, Settings] = {
     # seconds: for tests
     "smoke": Settings(image_size=32, n_points=128, pairs_per_epoch=32, batch_size=16,
                       val_pairs=32, knn=8, pointnet2_ratios=(0.25, 0.25), pointnet2_k=16),
-    # ~15 minutes on 2 shared cores, one torch thread (docs/benchmark.md): small inputs
-    # and batches buy optimizer steps, which is what learning needs here
+    # ~15 minutes on 2 shared cores, torch threads = the cores (docs/benchmark.md): small
+    # inputs and batches buy optimizer steps, which is what learning needs here
     "cpu": Settings(image_size=64, n_points=256, pairs_per_epoch=4_000, batch_size=16,
-                    val_pairs=500, pointnet2_ratios=(0.25, 0.25), pointnet2_k=32),
+                    val_pairs=500, pointnet2_ratios=(0.25, 0.25), pointnet2_k=32,
+                    threads=None),
     # the thesis: 224 px, every training pair each epoch, 2048 points
     "full": Settings(image_size=224, n_points=2048, pairs_per_epoch=None, batch_size=32,
                      val_pairs=None, threads=None),
@@ -154,7 +155,22 @@ def threads_of(settings: Settings) -> int:
         if n < 1:
             raise ConfigError(f"ASSEMBLY2D_TORCH_THREADS={env!r}: expected >= 1")
         return n
-    return settings.threads or (os.cpu_count() or 1)
+    return settings.threads or cpu_cores()
+
+
+def cpu_cores() -> int:
+    """The cores this process may run on (the affinity mask where the OS has one)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # macOS, Windows
+        return os.cpu_count() or 1
+
+
+def encoder_kwargs(encoder: str, settings: Settings) -> dict:
+    """The point encoder's constructor arguments under ``settings``."""
+    if encoder == "ppfnet":
+        return {"k": settings.knn}
+    return {"ratios": settings.pointnet2_ratios, "k": settings.pointnet2_k}
 
 
 def peak_rss_mb() -> float:
@@ -199,9 +215,7 @@ class AssembleRL2D(Baseline):
 
     # ------------------------------------------------------------------ building
     def encoder_kwargs(self, settings: Settings) -> dict:
-        if self.encoder == "ppfnet":
-            return {"k": settings.knn}
-        return {"ratios": settings.pointnet2_ratios, "k": settings.pointnet2_k}
+        return encoder_kwargs(self.encoder, settings)
 
     def _new_net(self, settings: Settings):
         from baselines import models, training
@@ -232,12 +246,18 @@ class AssembleRL2D(Baseline):
             train = T.load_inputs(pairs, s, cache=False)
             val = self._val_inputs(pairs)
             train_eval = self._train_eval_inputs(pairs)
-            load_s = time.perf_counter() - t0
             keys = self._model_keys(train.classes)
+            nets = {key: self._new_net(s) for key in keys}
+            # per-state encoder inputs, once for every epoch and every class model
+            enc = nets[keys[0]].points
+            train = T.attach_geometry(train, enc)
+            val = T.attach_geometry(val, enc) if val is not None else None
+            train_eval = T.attach_geometry(train_eval, enc)
+            load_s = time.perf_counter() - t0
             share = None if s.pairs_per_epoch is None else -(-s.pairs_per_epoch // len(keys))
             curves, summary = {}, {}
             for key in keys:
-                net = self._new_net(s)
+                net = nets[key]
                 tr = train.take(self._mask(key, train.classes))
                 va = val.take(self._mask(key, val.classes)) if val is not None else None
                 c = T.train_model(
@@ -318,6 +338,7 @@ class AssembleRL2D(Baseline):
         out = np.empty(len(pairs), np.float64)
         with T.torch_context(self.device, threads_of(s)):
             inputs = T.load_inputs(pairs, s, cache=True)
+            inputs = T.attach_geometry(inputs, next(iter(self.nets.values())).points)
             for key, net in self.nets.items():
                 m = self._mask(key, classes)
                 if m.any():

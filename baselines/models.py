@@ -16,6 +16,7 @@ drawing repeated to 3 channels and ImageNet-normalized (:func:`normalize`).
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -66,8 +67,20 @@ def affine_params(n: int, generator: torch.Generator) -> torch.Tensor:
     return torch.stack([lo + (hi - lo) * u[:, 0], AFFINE_SHEAR * (2 * u[:, 1] - 1)], dim=1)
 
 
+def _inverse_affine(scale: float, shear: float) -> list[float]:
+    """torchvision's inverse affine matrix (``_get_inverse_affine_matrix``) for angle 0,
+    no translation, the image centre as centre and an x-shear of ``shear`` degrees:
+    the same float arithmetic, so the batched map below equals ``TF.affine``."""
+    b = -math.tan(math.radians(shear))
+    return [x / scale for x in (1.0, -b, 0.0, -0.0, 1.0, 0.0)]
+
+
 def augment(views: torch.Tensor, params: torch.Tensor) -> torch.Tensor:
-    """The random affine map of each view, white fill.
+    """The random affine map of each view, white fill, the whole batch at once.
+
+    The same pixels as ``TF.affine(view, angle=0, translate=[0, 0], scale, shear=[shear,
+    0], interpolation=NEAREST, fill=255)`` image by image (tested), as one
+    ``grid_sample``: per-image calls cost more than the map itself at small sizes.
 
     Parameters
     ----------
@@ -79,12 +92,27 @@ def augment(views: torch.Tensor, params: torch.Tensor) -> torch.Tensor:
     -------
     out : (b, 1, s, s) uint8
     """
-    out = torch.empty_like(views)
-    for i, (scale, shear) in enumerate(params.tolist()):
-        out[i] = TF.affine(views[i], angle=0.0, translate=[0, 0], scale=scale,
-                           shear=[shear, 0.0], interpolation=InterpolationMode.NEAREST,
-                           fill=255)
-    return out
+    b, c, h, w = views.shape
+    if b == 0:
+        return views.clone()
+    theta = torch.tensor([_inverse_affine(sc, sh) for sc, sh in params.tolist()],
+                         dtype=torch.float32, device=views.device).view(b, 2, 3)
+    # torchvision's _affine_grid, with one theta per image
+    base = torch.empty(1, h, w, 3, dtype=torch.float32, device=views.device)
+    base[..., 0].copy_(torch.linspace((1.0 - w) * 0.5, (w - 1.0) * 0.5, steps=w,
+                                      device=views.device))
+    base[..., 1].copy_(torch.linspace((1.0 - h) * 0.5, (h - 1.0) * 0.5, steps=h,
+                                      device=views.device).unsqueeze_(-1))
+    base[..., 2].fill_(1)
+    half = torch.tensor([0.5 * w, 0.5 * h], dtype=torch.float32, device=views.device)
+    grid = base.view(1, h * w, 3).expand(b, -1, -1).bmm(theta.transpose(1, 2).div(half))
+    # a ones channel marks the pixels that came from inside the image (torchvision's fill)
+    x = torch.cat([views.to(torch.float32), torch.ones(b, 1, h, w, device=views.device)], 1)
+    x = torch.nn.functional.grid_sample(x, grid.view(b, h, w, 2), mode="nearest",
+                                        padding_mode="zeros", align_corners=False)
+    img, mask = x[:, :c], x[:, c:].expand(-1, c, -1, -1)
+    img = torch.where(mask < 0.5, torch.full_like(img, 255.0), img)
+    return img.round_().to(views.dtype)
 
 
 def normalize(views: torch.Tensor) -> torch.Tensor:
@@ -194,9 +222,13 @@ class ConformityNet(nn.Module):
             nn.Linear(HIDDEN, 1),
         )
 
-    def forward(self, images: torch.Tensor, points: torch.Tensor, normals: torch.Tensor):
-        """``images`` (b, 3, s, s), ``points``/``normals`` (b, n, 3) -> logits (b,)."""
-        return self.classify(self.image(images), self.points(points, normals))
+    def forward(self, images: torch.Tensor, points: torch.Tensor, normals: torch.Tensor,
+                geometry: dict[str, torch.Tensor] | None = None):
+        """``images`` (b, 3, s, s), ``points``/``normals`` (b, n, 3) -> logits (b,).
+
+        ``geometry``: the point encoder's cached ``geometry(points, normals)``, if any.
+        """
+        return self.classify(self.image(images), self.points(points, normals, geometry))
 
     def classify(self, image_features: torch.Tensor, point_features: torch.Tensor):
         """Logits ``(b,)`` from features ``(b, 512)`` each (features cached at inference)."""

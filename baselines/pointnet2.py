@@ -95,13 +95,24 @@ class SetAbstraction(nn.Module):
         self.ratio, self.radius, self.k = ratio, radius, k
         self.mlp = _mlp(mlp)
 
-    def forward(self, pos: torch.Tensor, x: torch.Tensor):
-        """``pos`` (b, n, 3), ``x`` (b, n, c) -> ``pos`` (b, m, 3), ``x`` (b, m, out)."""
+    @torch.no_grad()
+    def sample(self, pos: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``pos`` (b, n, 3) -> FPS centroid indices (b, m) and ball indices (b, m, k), int64."""
         m = max(1, int(round(self.ratio * pos.shape[1])))
-        centre = gather_points(pos, farthest_point_sample(pos, m))
-        idx = ball_query(pos, centre, self.radius, self.k)
-        rel = gather_points(pos, idx) - centre[:, :, None]
-        h = self.mlp(torch.cat([gather_points(x, idx), rel], dim=-1))
+        fps = farthest_point_sample(pos, m)
+        return fps, ball_query(pos, gather_points(pos, fps), self.radius, self.k)
+
+    def forward(self, pos: torch.Tensor, x: torch.Tensor,
+                fps: torch.Tensor | None = None, ball: torch.Tensor | None = None):
+        """``pos`` (b, n, 3), ``x`` (b, n, c) -> ``pos`` (b, m, 3), ``x`` (b, m, out).
+
+        ``fps``, ``ball``: :meth:`sample` of ``pos``, if cached (the same result).
+        """
+        if fps is None or ball is None:
+            fps, ball = self.sample(pos)
+        centre = gather_points(pos, fps)
+        rel = gather_points(pos, ball) - centre[:, :, None]
+        h = self.mlp(torch.cat([gather_points(x, ball), rel], dim=-1))
         return centre, h.max(dim=2).values
 
 
@@ -138,9 +149,32 @@ class PointNet2(nn.Module):
         return {"kind": self.kind, "ratios": list(self.ratios), "radii": list(self.radii),
                 "k": self.k, "out_dim": self.out_dim}
 
-    def forward(self, points: torch.Tensor, normals: torch.Tensor) -> torch.Tensor:
-        """``points``, ``normals`` (b, n, 3) float -> (b, out_dim) float."""
+    @torch.no_grad()
+    def geometry(self, points: torch.Tensor, normals: torch.Tensor) -> dict[str, torch.Tensor]:
+        """The sampling and grouping indices of both levels (they depend on the cloud only).
+
+        Cached per state by the training (:mod:`baselines.training`): FPS is a Python
+        loop over centroids, the slowest part of a step otherwise.
+
+        Returns
+        -------
+        geometry : dict
+            ``fps1`` (b, m1), ``ball1`` (b, m1, k) into the cloud's points, ``fps2``
+            (b, m2), ``ball2`` (b, m2, k) into the first level's centroids; int64.
+        """
         pos = points * POS_SCALE
-        pos, x = self.sa1(pos, normals)
-        pos, x = self.sa2(pos, x)
+        fps1, ball1 = self.sa1.sample(pos)
+        fps2, ball2 = self.sa2.sample(gather_points(pos, fps1))
+        return {"fps1": fps1, "ball1": ball1, "fps2": fps2, "ball2": ball2}
+
+    def forward(self, points: torch.Tensor, normals: torch.Tensor,
+                geometry: dict[str, torch.Tensor] | None = None) -> torch.Tensor:
+        """``points``, ``normals`` (b, n, 3) float -> (b, out_dim) float.
+
+        ``geometry``: :meth:`geometry` of these clouds, if cached (the same result).
+        """
+        g = self.geometry(points, normals) if geometry is None else geometry
+        pos = points * POS_SCALE
+        pos, x = self.sa1(pos, normals, g["fps1"], g["ball1"])
+        pos, x = self.sa2(pos, x, g["fps2"], g["ball2"])
         return self.sa3(torch.cat([x, pos], dim=-1)).max(dim=1).values

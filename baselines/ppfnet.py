@@ -152,13 +152,37 @@ class PPFNet(nn.Module):
         return {"kind": self.kind, "k": self.k, "channels": self.conv1.lin_out.out_features,
                 "out_dim": self.out_dim}
 
-    def forward(self, points: torch.Tensor, normals: torch.Tensor) -> torch.Tensor:
-        """``points``, ``normals`` (b, n, 3) float -> (b, out_dim) float."""
+    @torch.no_grad()
+    def geometry(self, points: torch.Tensor, normals: torch.Tensor) -> dict[str, torch.Tensor]:
+        """The inputs of the PPF layers that depend on the cloud only (not on weights).
+
+        Computed once per state and cached by the training (:mod:`baselines.training`):
+        a kNN graph and its point pair features are a third of a step otherwise.
+
+        Parameters
+        ----------
+        points, normals : (b, n, 3) float
+
+        Returns
+        -------
+        geometry : dict
+            ``idx`` (b, n, k) int64 neighbour indices, ``ppf`` (b, n, k, 4) float.
+        """
         p = points * POS_SCALE
         idx = knn_indices(p, self.k)
         ppf = point_pair_features(
             p[:, :, None], gather_points(p, idx), normals[:, :, None], gather_points(normals, idx)
         )
+        return {"idx": idx, "ppf": ppf}
+
+    def forward(self, points: torch.Tensor, normals: torch.Tensor,
+                geometry: dict[str, torch.Tensor] | None = None) -> torch.Tensor:
+        """``points``, ``normals`` (b, n, 3) float -> (b, out_dim) float.
+
+        ``geometry``: :meth:`geometry` of these clouds, if cached (the same result).
+        """
+        g = self.geometry(points, normals) if geometry is None else geometry
+        idx, ppf = g["idx"], g["ppf"]
         x = torch.relu(self.conv1(None, ppf, idx))
         x = torch.relu(self.conv2(x, ppf, idx))
         return self.pointnet(x).max(dim=1).values

@@ -37,21 +37,48 @@ from builder.geometry import rng_for
 
 @contextlib.contextmanager
 def torch_context(device: str, threads: int):
-    """Deterministic algorithms, a fixed thread count; everything restored on exit."""
+    """Deterministic algorithms, a fixed thread count; everything restored on exit.
+
+    Deterministic mode also fills every new tensor with NaN by default
+    (``torch.utils.deterministic.fill_uninitialized_memory``), a guard against reading
+    memory no op wrote; torch's ops write all they return, and the fills were an eighth
+    of a CPU training step: switched off here.
+    """
+    det = getattr(torch.utils, "deterministic", None)  # torch >= 2.1
     old = (torch.get_num_threads(), torch.are_deterministic_algorithms_enabled(),
            torch.is_deterministic_algorithms_warn_only_enabled(),
-           torch.backends.cudnn.deterministic, torch.backends.cudnn.benchmark)
+           torch.backends.cudnn.deterministic, torch.backends.cudnn.benchmark,
+           det.fill_uninitialized_memory if det else None)
     if device == "cuda":  # cuBLAS needs this for deterministic matmuls
         os.environ.setdefault("CUBLAS_WORKSPACE_CONFIG", ":4096:8")
     torch.set_num_threads(threads)
     torch.use_deterministic_algorithms(True, warn_only=True)
     torch.backends.cudnn.deterministic, torch.backends.cudnn.benchmark = True, False
+    if det:
+        det.fill_uninitialized_memory = False
     try:
         yield
     finally:
         torch.set_num_threads(old[0])
         torch.use_deterministic_algorithms(old[1], warn_only=old[2])
         torch.backends.cudnn.deterministic, torch.backends.cudnn.benchmark = old[3], old[4]
+        if det:
+            det.fill_uninitialized_memory = old[5]
+
+
+def make_optimizer(params, weight_decay: float = WEIGHT_DECAY) -> torch.optim.AdamW:
+    """AdamW, fused (one kernel over all parameters) where torch has it.
+
+    The per-tensor loop of the default AdamW was a fifth of a CPU step (ResNet18's 62
+    tensors, ~10 ops each); the fused kernel computes the same update. The bare
+    ResNet18 bound of ``python -m baselines bench`` uses this same optimizer.
+    """
+    try:
+        return torch.optim.AdamW(params, weight_decay=weight_decay, fused=True)
+    except (RuntimeError, TypeError, ValueError):  # torch < 2.4 on CPU: no fused kernel
+        if isinstance(params, list) and params and isinstance(params[0], dict):
+            params = [dict(g) for g in params]
+        return torch.optim.AdamW(params, weight_decay=weight_decay)
 
 
 # ------------------------------------------------------------------------- inputs
@@ -69,6 +96,10 @@ class Inputs:
     views : (v, 1, s, s) uint8 tensor
         Resized and centre-cropped drawings.
     points, normals : (m, p, 3) float32 tensors
+    geometry : dict of (m, ...) tensors, optional
+        The point encoder's per-state inputs (:func:`attach_geometry`): neighbour
+        indices and point pair features (PPFNet) or sampling and grouping indices
+        (PointNet++), integer ones stored as int16/int32. ``None``: computed per batch.
     """
 
     view_index: torch.Tensor
@@ -78,6 +109,7 @@ class Inputs:
     views: torch.Tensor
     points: torch.Tensor
     normals: torch.Tensor
+    geometry: dict[str, torch.Tensor] | None = None
 
     def __len__(self) -> int:
         return len(self.labels)
@@ -87,6 +119,47 @@ class Inputs:
         idx = torch.from_numpy(np.flatnonzero(mask))
         return replace(self, view_index=self.view_index[idx], state_index=self.state_index[idx],
                        labels=self.labels[idx], classes=self.classes[mask])
+
+
+#: Per-state encoder inputs are cached up to this size (else computed per batch).
+GEOMETRY_CACHE_BYTES = 3 << 30
+
+
+@torch.no_grad()
+def attach_geometry(inputs: Inputs, encoder, chunk: int = 256) -> Inputs:
+    """``inputs`` with its states' point-encoder geometry computed once and cached.
+
+    ``encoder.geometry(points, normals)`` depends on the clouds and the encoder's
+    configuration only (not its weights), so one pass serves every epoch and every
+    per-class model. Integer indices are stored in the smallest type that holds them.
+    Past :data:`GEOMETRY_CACHE_BYTES` (estimated from the first chunk) nothing is
+    cached and the encoder computes it per batch, with the same result.
+    """
+    m = len(inputs.points)
+    if m == 0 or not hasattr(encoder, "geometry"):
+        return inputs
+    first = encoder.geometry(inputs.points[:chunk], inputs.normals[:chunk])
+    itype = torch.int16 if inputs.points.shape[1] <= torch.iinfo(torch.int16).max else torch.int32
+    compact = {k: v.to(itype) if not v.is_floating_point() else v for k, v in first.items()}
+    per_state = sum(v[0].numel() * v.element_size() for v in compact.values())
+    if per_state * m > GEOMETRY_CACHE_BYTES:
+        return inputs
+    out = {k: torch.empty((m, *v.shape[1:]), dtype=v.dtype) for k, v in compact.items()}
+    for k, v in compact.items():
+        out[k][: len(v)] = v
+    for s in track(range(chunk, m, chunk), "point-encoder inputs", total=-(-(m - chunk) // chunk)):
+        g = encoder.geometry(inputs.points[s : s + chunk], inputs.normals[s : s + chunk])
+        for k, v in g.items():
+            out[k][s : s + chunk] = v
+    return replace(inputs, geometry=out)
+
+
+def batch_geometry(inputs: Inputs, state_rows: torch.Tensor, device: str):
+    """The cached geometry of some states (int64 indices on ``device``), or ``None``."""
+    if inputs.geometry is None:
+        return None
+    return {k: (v[state_rows] if v.is_floating_point() else v[state_rows].long()).to(device)
+            for k, v in inputs.geometry.items()}
 
 
 def point_subset(state_id: str, n_total: int, n: int) -> np.ndarray:
@@ -146,7 +219,8 @@ def logits_of(net: models.ConformityNet, inputs: Inputs, settings: Settings, dev
         for s in range(0, len(vu), b)])
     pts = torch.cat([empty] + [
         net.points(inputs.points[su[s : s + b]].to(device),
-                   inputs.normals[su[s : s + b]].to(device))
+                   inputs.normals[su[s : s + b]].to(device),
+                   batch_geometry(inputs, su[s : s + b], device))
         for s in range(0, len(su), b)])
     vinv, sinv = vinv.to(device), sinv.to(device)
     out = [net.classify(img[vinv[s : s + 4096]], pts[sinv[s : s + 4096]])
@@ -189,9 +263,9 @@ def train_model(
         of ``None`` without validation pairs), ``train_pairs`` (per epoch),
         ``train_seconds`` (time in training steps), ``val_per_class``, ``train_per_class``.
     """
-    opt = torch.optim.AdamW(
+    opt = make_optimizer(
         net.param_groups(LEARNING_RATES["resnet18"], LEARNING_RATES["points"],
-                         LEARNING_RATES["mlp"]), weight_decay=WEIGHT_DECAY)
+                         LEARNING_RATES["mlp"]))
     base_lrs = [g["lr"] for g in opt.param_groups]
     order = torch.Generator().manual_seed(sub_seed(torch_seed, label, "order"))
     aug = torch.Generator().manual_seed(sub_seed(torch_seed, label, "augment"))
@@ -217,7 +291,8 @@ def train_model(
             images = models.normalize(views).to(device)
             si = train.state_index[idx]
             y = train.labels[idx].to(device)
-            logits = net(images, train.points[si].to(device), train.normals[si].to(device))
+            logits = net(images, train.points[si].to(device), train.normals[si].to(device),
+                         batch_geometry(train, si, device))
             loss = sigmoid_focal_loss(logits, y, alpha=FOCAL_ALPHA, gamma=FOCAL_GAMMA,
                                       reduction="mean")
             opt.zero_grad(set_to_none=True)

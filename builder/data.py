@@ -99,9 +99,8 @@ class PairsDataset(Dataset):
     """
 
     def __init__(self, root: str | Path, split: str, hard: bool = False):
-        import cv2
-
-        self._cv2 = cv2
+        # cv2 is imported where it reads (not kept on self): the dataset must pickle, for
+        # DataLoader workers started with spawn
         self.root = _root(root)
         pairs = pd.read_parquet(self.root / "tables" / "pairs.parquet")
         pairs = pairs[pairs.split == split]
@@ -117,8 +116,10 @@ class PairsDataset(Dataset):
 
     def image(self, view_id: str) -> np.ndarray:
         if view_id not in self._images:
+            import cv2
+
             path = self.root / self.view_path[view_id]
-            img = self._cv2.imread(str(path), self._cv2.IMREAD_GRAYSCALE)
+            img = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
             if img is None:
                 raise DatasetError(f"{path}: unreadable view")
             self._images[view_id] = img

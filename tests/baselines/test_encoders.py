@@ -86,3 +86,18 @@ def test_pointnet2_shapes_and_training_mode(ratios, k):
     assert out.shape == (2, 512)
     out.sum().backward()
     assert all(x.grad is not None for x in net.parameters())
+
+
+@pytest.mark.parametrize("enc", [PPFNet(k=8), PointNet2(ratios=(0.25, 0.25), k=16)])
+def test_cached_geometry_gives_the_same_features(enc):
+    """Per-state inputs computed once (as the training caches them) change nothing."""
+    p, q = _cloud(128)
+    g = enc.geometry(p, q)
+    assert all(not v.requires_grad for v in g.values())
+    compact = {k: v if v.is_floating_point() else v.to(torch.int16).long() for k, v in g.items()}
+    enc.eval()
+    with torch.no_grad():
+        assert torch.equal(enc(p, q), enc(p, q, compact))
+    # and per state: a cloud's geometry does not depend on the others of its batch
+    one = enc.geometry(p[1:], q[1:])
+    assert all(torch.equal(one[k][0], g[k][1]) for k in g)

@@ -36,6 +36,17 @@ def test_augment_is_torchvision_random_affine():
     assert torch.equal(same, views)
 
 
+def test_batched_augment_equals_torchvision_image_by_image():
+    """One grid_sample for the batch, the same pixels as RandomAffine on each view."""
+    views = models.prepare_views(np.stack([_drawing(i) for i in range(8)]), 64)
+    params = models.affine_params(8, torch.Generator().manual_seed(3))
+    got = models.augment(views, params)
+    for i, (scale, shear) in enumerate(params.tolist()):
+        ref = v2.RandomAffine(0, scale=(scale, scale), shear=(shear, shear, 0, 0), fill=255)
+        assert torch.equal(got[i], ref(views[i]))
+    assert models.augment(views[:0], params[:0]).shape == (0, 1, 64, 64)
+
+
 def test_affine_params_ranges_and_generator():
     a = models.affine_params(1000, torch.Generator().manual_seed(1))
     b = models.affine_params(1000, torch.Generator().manual_seed(1))

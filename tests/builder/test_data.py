@@ -29,3 +29,20 @@ def test_pairs_dataset_and_loader(smoke_dataset):
 def test_not_a_dataset(tmp_path):
     with pytest.raises(DatasetError, match="not a built dataset"):
         StatesDataset(tmp_path)
+
+
+def test_pairs_dataset_pickles_for_spawned_workers(tmp_path):
+    """DataLoader workers started with spawn pickle the dataset (it once held cv2)."""
+    import pickle
+
+    from tests.benchmark.conftest import write_synthetic_dataset
+
+    root = write_synthetic_dataset(tmp_path)
+    ds = PairsDataset(root, split="test")
+    ds.image(ds.pairs.view_id.iloc[0])  # a warm image cache pickles too
+    again = pickle.loads(pickle.dumps(ds))
+    assert torch.equal(again[3]["image"], ds[3]["image"])
+    loader = torch.utils.data.DataLoader(ds, batch_size=2, num_workers=1,
+                                         multiprocessing_context="spawn")
+    batch = next(iter(loader))
+    assert torch.equal(batch["points"][1], ds[1]["points"])
