@@ -15,6 +15,10 @@ Schema (``schema_version`` 1)::
     hard         {metrics, per_class, per_kind} (the hard tier)
     curves       {roc: {fpr, tpr}, hard_roc: {fpr, tpr}}
     samples      [{pair_id, label, negative_kind, hard, score}] (a fixed few per task)
+    ablation     (baselines that train) {shuffled_drawing: {auroc: {value, ci95},
+                  per_class: {class: auroc}, hard_auroc, drop, shuffle}}: the same model
+                  on drawings permuted within each class (benchmark/ablation.py);
+                  timings then also hold ablation_s (not part of total_s)
     training     (baselines that report it) {curves: {model: {epoch, train_loss,
                   train_accuracy, val_loss, val_accuracy, ...}}, per_class, throughput:
                   {train_pairs, train_seconds, pairs_per_s}, peak_rss_mb, device, ...};

@@ -109,6 +109,26 @@ def score_record(
     }
 
 
+def with_shuffled_drawing_ablation(record: dict, model, test: PairSet, budget: Budget,
+                                   baseline_name: str) -> dict:
+    """``record`` plus ``ablation.shuffled_drawing``: the same model on shuffled drawings.
+
+    See :mod:`benchmark.ablation`. Its time is ``timings.ablation_s`` (not in ``total_s``).
+    """
+    from benchmark import ablation
+
+    t0 = time.perf_counter()
+    shuffled = ablation.shuffled_drawings(test)
+    scores = predictions.check_scores(model.predict(shuffled), len(shuffled),
+                                      f"baseline {baseline_name!r} (shuffled drawings)")
+    rep = metrics.report(shuffled.frame, scores, task=test.task, split=test.split,
+                         n_resamples=budget.bootstrap)
+    entry = ablation.summarize(rep, record["metrics"]["auroc"].get("value"))
+    timings = {**record["timings"], "ablation_s": round(time.perf_counter() - t0, 4)}
+    return {**record, "timings": timings,
+            "ablation": {**record.get("ablation", {}), "shuffled_drawing": entry}}
+
+
 def run_one(
     data: BenchmarkData,
     task_name: str,
@@ -161,6 +181,8 @@ def run_one(
         test, scores, baseline=baseline_name, seed=seed, budget=budget, device=device,
         timings=timings, config=model.config(), n_train_pairs=n_train, training=training,
     )
+    if cls.trains:  # learned models: does the score depend on the drawing at all?
+        record = with_shuffled_drawing_ablation(record, model, test, budget, baseline_name)
     if results_dir is not None:
         path = results.write_result(record, results_dir)
         stem = path.name[: -len(".json")]

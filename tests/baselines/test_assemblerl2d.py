@@ -116,6 +116,9 @@ def test_result_artifacts(trained):
     assert (out / "models" / stem / "model.pt").is_file()
     cfg = rec["baseline_config"]
     assert cfg["torch_seed"] == 8 and cfg["settings"]["image_size"] == 32
+    abl = rec["ablation"]["shuffled_drawing"]  # the same model, drawings shuffled per class
+    assert 0 <= abl["auroc"]["value"] <= 1
+    assert abl["drop"] == round(rec["metrics"]["auroc"]["value"] - abl["auroc"]["value"], 6)
 
 
 def test_checkpoint_reuse_scores_the_same(trained, synthetic_root, tmp_path):
