@@ -422,6 +422,29 @@ def _value_ci(m: dict | None) -> str:
             else f"{m['value']:.3f}")
 
 
+def _ablation_html(rs: list[dict]) -> str:
+    """AUROC with the drawings shuffled within each class (benchmark/ablation.py)."""
+    rows = []
+    for r in rs:
+        rec = r["records"][0]
+        entry = (rec.get("ablation") or {}).get("shuffled_drawing")
+        if not entry:
+            continue
+        drop = entry.get("drop")
+        cells = [html.escape(r["baseline"]), _value_ci(rec["metrics"]["auroc"]),
+                 _value_ci(entry["auroc"]), "–" if drop is None else f"{drop:+.3f}"]
+        rows.append("<tr>" + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
+    if not rows:
+        return ""
+    return "\n".join(["<h3>Shuffled-drawing ablation</h3>",
+                      "<p>Lowest seed of each trained baseline, scored again with each pair's "
+                      "drawing replaced by another pair's of the same class: a model that "
+                      "ignores the drawing shows no drop.</p>",
+                      "<table><thead><tr><th>baseline</th><th>AUROC</th><th>AUROC, shuffled "
+                      "drawings</th><th>drop</th></tr></thead><tbody>", *rows,
+                      "</tbody></table>"])
+
+
 def _training_html(rs: list[dict]) -> str:
     """Training cost, curves and the per-class comparison with the thesis' figures."""
     trained = [r for r in rs if r["records"][0].get("training")]
@@ -542,6 +565,7 @@ def to_html(rows: list[dict], data=None) -> str:
         out.append(f'<img alt="confusion matrices of {html.escape(task)}" '
                    f'src="{_png_b64(confusion_figure(rs))}">')
         out.append(_training_html(rs))
+        out.append(_ablation_html(rs))
         out.append("<h3>Sample pairs</h3>")
         out.append(_samples_html(rs, data))
         out.append("</section>")

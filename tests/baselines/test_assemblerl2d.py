@@ -201,6 +201,7 @@ def test_leaderboard_draws_training(trained, tmp_path):
     text = page.read_text()
     assert 'alt="training curves of assemblerl2d-all" src="data:image/png;base64,' in text
     assert "Per class, next to the thesis" in text and "&gt; 95%" in text
+    assert "Shuffled-drawing ablation" in text
     rate = f"{rec['training']['throughput']['pairs_per_s']:.1f}"
     assert f"<td>{rate}</td>" in text
 
