@@ -195,6 +195,10 @@ class AssembleRL2D(Baseline):
         "checkpoint": "load this trained model (model.pt of an earlier run) instead of training",
         "resnet_weights": "local torchvision ResNet18 state dict to start from",
         "point_weights": "point encoder pretrained by 'python -m baselines.pretrain'",
+        "pretrained": "own-data pretraining of both encoders (baselines/selfpretrain.py): "
+                      "'auto' (the cpu budget's default: on this dataset's train split, "
+                      "cached by fingerprint), 'none', or a built dataset folder to "
+                      "pretrain on (its train furniture must not be evaluated here)",
     }
 
     def __init__(self, *, seed=0, budget=None, device="cpu", options=None):
@@ -206,6 +210,7 @@ class AssembleRL2D(Baseline):
         self.trained_on: dict | None = None
         self.checkpoint_meta: dict | None = None
         self.point_meta: dict | None = None
+        self.pretraining: dict | None = None
         if self.opts.get("checkpoint") and (
             self.opts.get("resnet_weights") or self.opts.get("point_weights")
         ):
@@ -241,6 +246,7 @@ class AssembleRL2D(Baseline):
             self._load_checkpoint(self.opts["checkpoint"])
             return
         s = self.settings
+        self.pretraining = self._pretrain(pairs)
         with T.torch_context(self.device, threads_of(s)):
             t0 = time.perf_counter()
             train = T.load_inputs(pairs, s, cache=False)
@@ -286,7 +292,40 @@ class AssembleRL2D(Baseline):
             "threads": threads_of(s),
             "thesis": THESIS_FIGURES,
             "checkpoint": None,
+            "pretraining": self.pretraining,
         }
+
+    def _pretrain(self, pairs: PairSet) -> dict:
+        """Own-data encoder checkpoints for this run (option ``pretrained``); what was used.
+
+        Sets the ``resnet_weights``/``point_weights`` options to the cached checkpoints
+        unless weights were given; returns the record's ``pretraining`` entry.
+        """
+        if self.opts.get("resnet_weights") or self.opts.get("point_weights"):
+            return {"source": "given", "resnet_weights": self.opts.get("resnet_weights"),
+                    "point_weights": self.opts.get("point_weights")}
+        mode = self.opts.get("pretrained") or ("auto" if self.budget.name == "cpu" else "none")
+        if mode == "none":
+            return {"source": "none"}
+        from baselines import selfpretrain
+        from benchmark.data import BenchmarkData
+
+        data = pairs.data if mode == "auto" else BenchmarkData(mode)
+        if mode != "auto":  # never pretrain on furniture this run validates or tests on
+            furn = data.furniture
+            mine = pairs.data.furniture
+            held_out = set(mine.loc[mine["split"] != "train", "furniture_id"])
+            leak = sorted(held_out & set(furn.loc[furn["split"] == "train", "furniture_id"]))
+            if leak:
+                raise ConfigError(
+                    f"--option pretrained={mode}: its training furniture include "
+                    f"{', '.join(leak[:3])}{' ...' if len(leak) > 3 else ''}, held out here")
+        info = selfpretrain.ensure_pretrained(
+            data, self.settings, self.budget.name, self.encoder,
+            self.encoder_kwargs(self.settings), threads=threads_of(self.settings))
+        self.opts["resnet_weights"] = info["resnet_weights"]
+        self.opts["point_weights"] = info["point_weights"]
+        return {"source": "own", "dataset": data.describe(), **info}
 
     @staticmethod
     def _summary(c: dict) -> dict:
@@ -380,6 +419,7 @@ class AssembleRL2D(Baseline):
             "point_weights": _file_id(self.opts.get("point_weights")),
             "point_weights_meta": self.point_meta,
             "checkpoint": _file_id(self.opts.get("checkpoint")),
+            "pretraining": self.pretraining,
             "trained_on": self.trained_on,
         }
 

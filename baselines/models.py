@@ -148,12 +148,16 @@ def resnet18(weights: str | Path | None = None) -> nn.Module:
     Parameters
     ----------
     weights : path, optional
-        A torchvision-format ResNet18 state dict (e.g. ``resnet18-f37072fd.pth``);
+        A torchvision-format ResNet18 state dict (e.g. ``resnet18-f37072fd.pth``), or a
+        drawing encoder of :mod:`baselines.selfpretrain` (no classifier);
         ``None``: random initialization (the default, no download).
     """
     net = torchvision.models.resnet18(weights=None)
     if weights is not None:
         state = load_state_dict(weights, "--resnet-weights")
+        if state.get("format") == "assembly2d.drawing-encoder":
+            net.fc = nn.Identity()  # saved without a classifier
+            state = state.get("state_dict") or {}
         try:
             net.load_state_dict(state)
         except RuntimeError as exc:

@@ -1,5 +1,8 @@
 """``python -m baselines.pretrain --modelnet40 DIR``: pretrain a point encoder on ModelNet40.
 
+(``python -m baselines.pretrain --data DATASET`` pretrains both encoders on a built
+assembly2d dataset's train split instead: :mod:`baselines.selfpretrain`.)
+
 The user provides the ModelNet40 folder (``DIR/<class>/{train,test}/*.off``, the
 Princeton layout; nothing is downloaded). Each mesh is loaded with trimesh, normalized
 like the assembly2d clouds (bounding-box centre at the origin, longest side 0.5 m) and
@@ -219,8 +222,15 @@ def parser() -> argparse.ArgumentParser:
 
     ap = argparse.ArgumentParser(prog="python -m baselines.pretrain",
                                  description=__doc__.splitlines()[0])
-    ap.add_argument("--modelnet40", metavar="DIR", required=True,
-                    help="ModelNet40 folder: DIR/<class>/{train,test}/*.off")
+    src = ap.add_mutually_exclusive_group(required=True)
+    src.add_argument("--modelnet40", metavar="DIR",
+                     help="ModelNet40 folder: DIR/<class>/{train,test}/*.off")
+    src.add_argument("--data", metavar="DATASET",
+                     help="a built assembly2d dataset: pretrain ResNet18 and the point "
+                          "encoder on its train split (baselines/selfpretrain.py); --out is "
+                          "then a folder (default: the cache, keyed by fingerprint)")
+    ap.add_argument("--budget", default="cpu",
+                    help="with --data: the budget whose image size, points and work to use")
     ap.add_argument("--encoder", choices=sorted(POINT_ENCODERS), default="ppfnet")
     ap.add_argument("--out", metavar="FILE", default=None,
                     help="default: pretrained/<encoder>-modelnet40.pt")
@@ -246,6 +256,8 @@ def main(argv: list[str] | None = None) -> int:
         for name in ("epochs", "points", "batch_size", "threads"):
             if getattr(args, name) < 1:
                 raise ConfigError(f"--{name.replace('_', '-')} must be >= 1")
+        if args.data:
+            return _own(args)
         device = resolve_device(args.device)
         found = find_meshes(args.modelnet40, args.limit_per_class)
         print(f"{args.modelnet40}: {len(found['classes'])} classes, {len(found['train'])} "
@@ -268,6 +280,23 @@ def main(argv: list[str] | None = None) -> int:
     except Assembly2DError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return exc.exit_code
+
+
+def _own(args) -> int:
+    """``--data``: both own-data checkpoints, in the cache or under ``--out``."""
+    from baselines import selfpretrain
+    from baselines.assemblerl2d import encoder_kwargs, settings_for
+    from benchmark.data import BenchmarkData
+
+    data = BenchmarkData(args.data)
+    s = settings_for(args.budget)
+    info = selfpretrain.ensure_pretrained(data, s, args.budget, args.encoder,
+                                          encoder_kwargs(args.encoder, s), threads=args.threads,
+                                          seed=args.seed, root=args.out)
+    for key in ("resnet_weights", "point_weights"):
+        print(f"{'cached' if info['cached'][key] else 'wrote'} {info[key]}", file=sys.stderr)
+    print(f"pretraining took {info['seconds']:.0f} s", file=sys.stderr)
+    return 0
 
 
 if __name__ == "__main__":

@@ -39,7 +39,8 @@ def test_registered_variants():
         cls = get_baseline(name)
         assert issubclass(cls, AssembleRL2D) and cls.trains
         assert (cls.encoder, cls.per_class) == (enc, per_class)
-        assert set(cls.options) == {"checkpoint", "resnet_weights", "point_weights"}
+        assert set(cls.options) == {"checkpoint", "resnet_weights", "point_weights",
+                                    "pretrained"}
     assert torch_seed_of(0) == 8  # the thesis' seed
 
 

@@ -1,0 +1,64 @@
+import numpy as np
+import torch
+
+from baselines import pretrain, selfpretrain
+from benchmark.budget import get_budget
+from benchmark.registry import get_baseline, get_task
+
+
+def test_labels_come_from_training_furniture_only(synthetic_data):
+    views, labels, sizes = selfpretrain.drawing_labels(synthetic_data)
+    v = synthetic_data.views.set_index("view_id")
+    assert (v.loc[views, "split"] == "train").all() and len(views) > 0
+    assert set(labels) == {"class", "azimuth", "parts"}
+    assert labels["azimuth"].max() < selfpretrain.AZIMUTH_BINS
+    assert sizes["classes"] == sorted(v.loc[views, "class"].unique())
+    states, cl, _ = selfpretrain.cloud_labels(synthetic_data)
+    s = synthetic_data.states.set_index("state_id")
+    assert (s.loc[states, "split"] == "train").all()
+    assert set(cl) == {"class", "placed"} and cl["placed"].max() < selfpretrain.COUNT_BINS
+    assert len(np.unique(cl["placed"])) > 1  # incomplete states differ from complete ones
+
+
+def test_pretrain_command_caches_by_fingerprint_and_is_deterministic(synthetic_root, tmp_path,
+                                                                       capsys):
+    argv = ["--data", str(synthetic_root), "--budget", "smoke", "--threads", "1"]
+    assert pretrain.main([*argv, "--out", str(tmp_path / "a")]) == 0
+    assert "wrote" in capsys.readouterr().err
+    files = sorted((tmp_path / "a").rglob("*.pt"))
+    assert len(files) == 2 and all(f.with_name(f.stem + ".README.md").is_file() for f in files)
+    assert pretrain.main([*argv, "--out", str(tmp_path / "a")]) == 0
+    assert capsys.readouterr().err.count("cached") == 2
+    assert pretrain.main([*argv, "--out", str(tmp_path / "b")]) == 0
+    for f in files:
+        a = torch.load(f, weights_only=True)
+        b = torch.load(tmp_path / "b" / f.relative_to(tmp_path / "a"), weights_only=True)
+        assert a["split"] == "train" and f.parent.name == a["dataset"]["fingerprint"][:16]
+        assert all(torch.equal(v, b["state_dict"][k]) for k, v in a["state_dict"].items())
+
+
+def test_baseline_starts_from_own_pretraining(synthetic_data, tmp_path, monkeypatch):
+    monkeypatch.setenv("ASSEMBLY2D_PRETRAINED", str(tmp_path))
+    cls = get_baseline("assemblerl2d-all")
+    m = cls(seed=0, budget=get_budget("smoke"), options={"pretrained": "auto"})
+    seen = {}
+    from baselines import training
+
+    train_model = training.train_model
+
+    def spy(net, *a, **k):  # the weights the training starts from
+        seen["image"] = {k_: v.clone() for k_, v in net.image.state_dict().items()}
+        return train_model(net, *a, **k)
+
+    monkeypatch.setattr(training, "train_model", spy)
+    m.fit(get_task("conformity").pairs(synthetic_data, "train"))
+    pre = m.training_report()["pretraining"]
+    assert pre["source"] == "own" and pre["cached"] == {"resnet_weights": False,
+                                                        "point_weights": False}
+    blob = torch.load(pre["resnet_weights"], weights_only=True)
+    assert all(torch.equal(seen["image"][k], v) for k, v in blob["state_dict"].items())
+    assert m.config()["resnet_weights"]["path"] == pre["resnet_weights"]
+    # smoke default: no pretraining
+    plain = cls(seed=0, budget=get_budget("smoke"))
+    assert plain._pretrain(get_task("conformity").pairs(synthetic_data, "train")) == {
+        "source": "none"}
