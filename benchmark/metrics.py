@@ -243,6 +243,33 @@ def roc_points(labels: np.ndarray, scores: np.ndarray, max_points: int = 256) ->
     return {"fpr": np.round(fpr, 5).tolist(), "tpr": np.round(tpr, 5).tolist()}
 
 
+def source_of(source: str) -> str:
+    """``procedural`` for a generated furniture (``procedural:...``), else ``ikea``."""
+    return "procedural" if str(source).startswith("procedural:") else "ikea"
+
+
+def per_source(frame: pd.DataFrame, scores: np.ndarray, furniture: pd.DataFrame, *,
+               task: str, split: str, n_resamples: int) -> dict:
+    """``{ikea|procedural: <metrics>}`` by the drawn furniture's source (sim-to-real).
+
+    ``furniture``: the dataset's furniture table (``furniture_id``, ``source``).
+    Each entry has the shape of a ``per_class`` one.
+    """
+    src = dict(zip(furniture["furniture_id"], furniture["source"].map(source_of), strict=True))
+    y = frame["label"].to_numpy()
+    groups = frame["furniture_id"].to_numpy()
+    of = np.array([src.get(f, "ikea") for f in groups], dtype=object)
+    s = np.asarray(scores, dtype=np.float64)
+    out = {}
+    with warnings.catch_warnings(), threadpool_limits(1):
+        warnings.simplefilter("ignore", category=UserWarning)
+        for name in sorted(set(of.tolist())):
+            m = of == name
+            out[name] = summarize(y[m], s[m], groups[m], n_resamples=n_resamples,
+                                  rng=rng_for("bootstrap", task, split, "source", name))
+    return out
+
+
 def _breakdowns(frame: pd.DataFrame, s: np.ndarray, n_resamples: int, keys: tuple) -> dict:
     y = frame["label"].to_numpy()
     groups = frame["furniture_id"].to_numpy()

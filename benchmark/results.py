@@ -12,6 +12,7 @@ Schema (``schema_version`` 1)::
     metrics      {accuracy|balanced_accuracy|auroc|average_precision|f1: {value, ci95},
                   confusion_matrix [[tn, fp], [fn, tp]], n, n_positive, n_negative, n_furniture}
     per_class    {class: <metrics>}            per_kind {kind: <metrics>} (positives vs kind)
+    per_source   {ikea|procedural: <metrics>}  by the drawn furniture's source
     hard         {metrics, per_class, per_kind} (the hard tier)
     curves       {roc: {fpr, tpr}, hard_roc: {fpr, tpr}}
     samples      [{pair_id, label, negative_kind, hard, score}] (a fixed few per task)

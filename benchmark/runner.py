@@ -73,6 +73,10 @@ def score_record(
     rep = metrics.report(
         pairs.frame, scores, task=pairs.task, split=pairs.split, n_resamples=budget.bootstrap
     )
+    furniture = pairs.data.furniture
+    if "source" in furniture.columns:  # IKEA vs procedural furniture, reported apart
+        rep["per_source"] = metrics.per_source(pairs.frame, scores, furniture, task=pairs.task,
+                                               split=pairs.split, n_resamples=budget.bootstrap)
     timings = {**timings, "metrics_s": time.perf_counter() - t0}
     timings["total_s"] = sum(v for k, v in timings.items() if k in DURATIONS)
     rate = ((training or {}).get("throughput") or {}).get("pairs_per_s")

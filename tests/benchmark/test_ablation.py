@@ -28,6 +28,7 @@ def test_runner_ablates_trained_baselines_only(synthetic_data, tmp_path):
     smoke = get_budget("smoke")
     rec = runner.run_one(synthetic_data, "conformity", "bias-probe", 0, smoke, "cpu",
                          results_dir=tmp_path)
+    assert set(rec["per_source"]) == {"ikea"}  # the synthetic furniture are not procedural
     entry = rec["ablation"]["shuffled_drawing"]
     # bias-probe never reads the drawing: shuffling it changes nothing
     assert entry["auroc"]["value"] == rec["metrics"]["auroc"]["value"]

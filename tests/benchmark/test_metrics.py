@@ -119,3 +119,19 @@ def test_aggregate():
         "mean": pytest.approx(0.6), "std": pytest.approx(np.std([0.5, 0.7], ddof=1)), "n": 2}
     assert metrics.aggregate([0.5]) == {"mean": 0.5, "std": None, "n": 1}
     assert metrics.aggregate([None])["mean"] is None
+
+
+def test_per_source_splits_ikea_from_procedural():
+    import pandas as pd
+
+    from benchmark.metrics import per_source
+
+    frame = pd.DataFrame({"furniture_id": ["a", "a", "b", "b", "c", "c"],
+                          "label": [1, 0, 1, 0, 1, 0]})
+    furniture = pd.DataFrame({"furniture_id": ["a", "b", "c"],
+                              "source": ["a.xml", "procedural:chair/x?index=1", "c.xml"]})
+    scores = np.array([0.9, 0.1, 0.2, 0.8, 0.7, 0.3])
+    out = per_source(frame, scores, furniture, task="t", split="test", n_resamples=20)
+    assert set(out) == {"ikea", "procedural"}
+    assert out["ikea"]["auroc"]["value"] == 1.0 and out["procedural"]["auroc"]["value"] == 0.0
+    assert out["ikea"]["n_furniture"] == 2

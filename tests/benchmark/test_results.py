@@ -33,7 +33,9 @@ def test_file_and_schema(record_and_dir, synthetic_root):
         k: info[k] for k in ("name", "version", "fingerprint")}
     assert rec["budget"]["name"] == "smoke" and rec["budget"]["device"] == "cpu"
     assert rec["budget"]["max_train_pairs"] == 2000 and rec["n_train_pairs"] > 0
-    assert set(rec["timings"]) == {"load_s", "fit_s", "predict_s", "metrics_s", "total_s"}
+    # bias-probe trains: its shuffled-drawing ablation is timed apart (not in total_s)
+    assert set(rec["timings"]) == {"load_s", "fit_s", "predict_s", "metrics_s", "total_s",
+                                   "ablation_s"}
     assert rec["code_version"] and rec["hardware"]["cpu"] and rec["hardware"]["device"] == "cpu"
     for tier in (rec["metrics"], rec["hard"]["metrics"]):
         for k in METRICS:
