@@ -158,9 +158,13 @@ def _train(encode, heads, inputs, labels: dict, *, epochs: int, per_epoch: int |
 
 
 def pretrain_drawings(data, settings, *, epochs: int, per_epoch: int | None,
-                      batch_size: int = 16, lr: float = 1e-3, seed: int = 8,
-                      threads: int = 1) -> dict:
-    """ResNet18 on the training views (class, azimuth, parts heads); returns the checkpoint."""
+                      max_views: int | None = 8_000, batch_size: int = 16, lr: float = 1e-3,
+                      seed: int = 8, threads: int = 1) -> dict:
+    """ResNet18 on the training views (class, azimuth, parts heads); returns the checkpoint.
+
+    ``max_views``: a fixed sample of the training views at most (reading every PNG of a
+    version-2 build would take longer than the pretraining itself).
+    """
     import torch
     from torch import nn
 
@@ -168,6 +172,8 @@ def pretrain_drawings(data, settings, *, epochs: int, per_epoch: int | None,
     from baselines.training import torch_context
 
     view_ids, labels, sizes = drawing_labels(data)
+    keep = _sample(view_ids, max_views, "views")
+    view_ids, labels = view_ids[keep], {k: v[keep] for k, v in labels.items()}
     with torch_context("cpu", threads):
         images = np.stack([data.image(v) for v in view_ids])
         views = torch.cat([models.prepare_views(images[s : s + 256], settings.image_size)
