@@ -185,4 +185,6 @@ class PPFNet(nn.Module):
         idx, ppf = g["idx"], g["ppf"]
         x = torch.relu(self.conv1(None, ppf, idx))
         x = torch.relu(self.conv2(x, ppf, idx))
-        return self.pointnet(x).max(dim=1).values
+        # max over points, then the last ReLU: the same values as ReLU then max (ReLU is
+        # monotone), without a ReLU and its backward on every point's 512 features
+        return torch.relu(self.pointnet[:-1](x).max(dim=1).values)

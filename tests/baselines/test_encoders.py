@@ -101,3 +101,12 @@ def test_cached_geometry_gives_the_same_features(enc):
     # and per state: a cloud's geometry does not depend on the others of its batch
     one = enc.geometry(p[1:], q[1:])
     assert all(torch.equal(one[k][0], g[k][1]) for k in g)
+
+
+def test_ppfnet_pools_before_its_last_relu_with_the_same_result():
+    enc = PPFNet(k=8)
+    p, q = _cloud(64)
+    g = enc.geometry(p, q)
+    x = torch.relu(enc.conv2(torch.relu(enc.conv1(None, g["ppf"], g["idx"])), g["ppf"], g["idx"]))
+    with torch.no_grad():
+        assert torch.equal(enc(p, q), enc.pointnet(x).max(dim=1).values)
