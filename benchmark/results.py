@@ -12,9 +12,14 @@ Schema (``schema_version`` 1)::
     metrics      {accuracy|balanced_accuracy|auroc|average_precision|f1: {value, ci95},
                   confusion_matrix [[tn, fp], [fn, tp]], n, n_positive, n_negative, n_furniture}
     per_class    {class: <metrics>}            per_kind {kind: <metrics>} (positives vs kind)
+    per_source   {ikea|procedural: <metrics>}  by the drawn furniture's source
     hard         {metrics, per_class, per_kind} (the hard tier)
     curves       {roc: {fpr, tpr}, hard_roc: {fpr, tpr}}
     samples      [{pair_id, label, negative_kind, hard, score}] (a fixed few per task)
+    ablation     (baselines that train) {shuffled_drawing: {auroc: {value, ci95},
+                  per_class: {class: auroc}, hard_auroc, drop, shuffle}}: the same model
+                  on drawings permuted within each class (benchmark/ablation.py);
+                  timings then also hold ablation_s (not part of total_s)
     training     (baselines that report it) {curves: {model: {epoch, train_loss,
                   train_accuracy, val_loss, val_accuracy, ...}}, per_class, throughput:
                   {train_pairs, train_seconds, pairs_per_s}, peak_rss_mb, device, ...};

@@ -39,7 +39,8 @@ def test_registered_variants():
         cls = get_baseline(name)
         assert issubclass(cls, AssembleRL2D) and cls.trains
         assert (cls.encoder, cls.per_class) == (enc, per_class)
-        assert set(cls.options) == {"checkpoint", "resnet_weights", "point_weights"}
+        assert set(cls.options) == {"checkpoint", "resnet_weights", "point_weights",
+                                    "pretrained"}
     assert torch_seed_of(0) == 8  # the thesis' seed
 
 
@@ -116,6 +117,9 @@ def test_result_artifacts(trained):
     assert (out / "models" / stem / "model.pt").is_file()
     cfg = rec["baseline_config"]
     assert cfg["torch_seed"] == 8 and cfg["settings"]["image_size"] == 32
+    abl = rec["ablation"]["shuffled_drawing"]  # the same model, drawings shuffled per class
+    assert 0 <= abl["auroc"]["value"] <= 1
+    assert abl["drop"] == round(rec["metrics"]["auroc"]["value"] - abl["auroc"]["value"], 6)
 
 
 def test_checkpoint_reuse_scores_the_same(trained, synthetic_root, tmp_path):
@@ -198,6 +202,7 @@ def test_leaderboard_draws_training(trained, tmp_path):
     text = page.read_text()
     assert 'alt="training curves of assemblerl2d-all" src="data:image/png;base64,' in text
     assert "Per class, next to the thesis" in text and "&gt; 95%" in text
+    assert "Shuffled-drawing ablation" in text
     rate = f"{rec['training']['throughput']['pairs_per_s']:.1f}"
     assert f"<td>{rate}</td>" in text
 
