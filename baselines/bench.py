@@ -2,16 +2,16 @@
 
 Two measurements in one process, at a budget's image size, batch and torch threads
 (the ``cpu`` budget: 64 px, batch 16, threads = the cores), under the training's
-:func:`baselines.training.torch_context` (deterministic algorithms):
+:func:`baselines.assemblerl2d.training.torch_context` (deterministic algorithms):
 
 ``train_pairs_per_s``
-    :func:`baselines.training.train_model` (augmentation, normalization, ResNet18 +
+    :func:`baselines.assemblerl2d.training.train_model` (augmentation, normalization, ResNet18 +
     point encoder + MLP forward, focal loss, backward, AdamW step, bookkeeping) over
     inputs prepared as the baseline prepares them (per-state point-encoder inputs cached
-    by :func:`baselines.training.attach_geometry`; that one-off cost is ``prepare_s``).
+    by :func:`baselines.assemblerl2d.training.attach_geometry`; that one-off cost is ``prepare_s``).
 ``resnet18_images_per_s``
     The bound: a bare torchvision ResNet18 (one output) forward, backward and AdamW
-    step (:func:`baselines.training.make_optimizer`, as the training's) on a ready
+    step (:func:`baselines.assemblerl2d.training.make_optimizer`, as the training's) on a ready
     float batch of the same size.
 
 The two alternate, round by round (the order swapped every round), and each is the
@@ -40,14 +40,14 @@ ENCODERS = ("ppfnet", "pointnet2")
 def synthetic_inputs(settings, n_states: int = 512, n_pairs: int = 2048, seed: int = 0):
     """Inputs of seeded random drawings and clouds, shaped as the baseline's.
 
-    Returns a :class:`baselines.training.Inputs` with ``n_states`` clouds of
+    Returns a :class:`baselines.assemblerl2d.training.Inputs` with ``n_states`` clouds of
     ``settings.n_points`` points, as many drawings (line-like: white with dark
     strokes), and ``n_pairs`` pairs between them.
     """
     import torch
 
     from baselines import models
-    from baselines.training import Inputs
+    from baselines.assemblerl2d.training import Inputs
 
     rng = np.random.default_rng(seed)
     s = 256
@@ -72,7 +72,7 @@ def synthetic_inputs(settings, n_states: int = 512, n_pairs: int = 2048, seed: i
 
 def dataset_inputs(root: str | Path, settings, n_pairs: int = 2048):
     """Inputs of (a fixed sample of) a built dataset's conformity training pairs."""
-    from baselines.training import load_inputs
+    from baselines.assemblerl2d.training import load_inputs
     from benchmark.data import BenchmarkData
     from benchmark.registry import get_task
     from benchmark.runner import cap_pairs
@@ -90,8 +90,8 @@ def run(*, budget: str = "cpu", encoder: str = "ppfnet", rounds: int = 7, steps:
     import torch
     import torchvision
 
-    from baselines import training as T
     from baselines.assemblerl2d import encoder_kwargs, settings_for, threads_of
+    from baselines.assemblerl2d import training as T
     from builder.errors import ConfigError
 
     if encoder not in ENCODERS:

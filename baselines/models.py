@@ -149,7 +149,7 @@ def resnet18(weights: str | Path | None = None) -> nn.Module:
     ----------
     weights : path, optional
         A torchvision-format ResNet18 state dict (e.g. ``resnet18-f37072fd.pth``), or a
-        drawing encoder of :mod:`baselines.selfpretrain` (no classifier);
+        drawing encoder of :mod:`baselines.assemblerl2d.pretraining` (no classifier);
         ``None``: random initialization (the default, no download).
     """
     net = torchvision.models.resnet18(weights=None)

@@ -153,7 +153,7 @@ class PointNet2(nn.Module):
     def geometry(self, points: torch.Tensor, normals: torch.Tensor) -> dict[str, torch.Tensor]:
         """The sampling and grouping indices of both levels (they depend on the cloud only).
 
-        Cached per state by the training (:mod:`baselines.training`): FPS is a Python
+        Cached per state by the training (:mod:`baselines.assemblerl2d.training`): FPS is a Python
         loop over centroids, the slowest part of a step otherwise.
 
         Returns

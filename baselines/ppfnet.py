@@ -156,7 +156,7 @@ class PPFNet(nn.Module):
     def geometry(self, points: torch.Tensor, normals: torch.Tensor) -> dict[str, torch.Tensor]:
         """The inputs of the PPF layers that depend on the cloud only (not on weights).
 
-        Computed once per state and cached by the training (:mod:`baselines.training`):
+        Computed once per state and cached by the training (:mod:`baselines.assemblerl2d.training`):
         a kNN graph and its point pair features are a third of a step otherwise.
 
         Parameters

@@ -1,7 +1,7 @@
 """``python -m baselines.pretrain --modelnet40 DIR``: pretrain a point encoder on ModelNet40.
 
 (``python -m baselines.pretrain --data DATASET`` pretrains both encoders on a built
-assembly2d dataset's train split instead: :mod:`baselines.selfpretrain`.)
+assembly2d dataset's train split instead: :mod:`baselines.assemblerl2d.pretraining`.)
 
 The user provides the ModelNet40 folder (``DIR/<class>/{train,test}/*.off``, the
 Princeton layout; nothing is downloaded). Each mesh is loaded with trimesh, normalized
@@ -144,7 +144,7 @@ def pretrain(
     from torch.utils.data import DataLoader, RandomSampler, TensorDataset
 
     from baselines import models
-    from baselines.training import torch_context
+    from baselines.assemblerl2d.training import torch_context
 
     with torch_context(device, threads):
         with torch.random.fork_rng(devices=[]):
@@ -227,7 +227,7 @@ def parser() -> argparse.ArgumentParser:
                      help="ModelNet40 folder: DIR/<class>/{train,test}/*.off")
     src.add_argument("--data", metavar="DATASET",
                      help="a built assembly2d dataset: pretrain ResNet18 and the point "
-                          "encoder on its train split (baselines/selfpretrain.py); --out is "
+                          "encoder on its train split (assemblerl2d/pretraining.py); --out is "
                           "then a folder (default: the cache, keyed by fingerprint)")
     ap.add_argument("--budget", default="cpu",
                     help="with --data: the budget whose image size, points and work to use")
@@ -284,13 +284,12 @@ def main(argv: list[str] | None = None) -> int:
 
 def _own(args) -> int:
     """``--data``: both own-data checkpoints, in the cache or under ``--out``."""
-    from baselines import selfpretrain
-    from baselines.assemblerl2d import encoder_kwargs, settings_for
+    from baselines.assemblerl2d import encoder_kwargs, pretraining, settings_for
     from benchmark.data import BenchmarkData
 
     data = BenchmarkData(args.data)
     s = settings_for(args.budget)
-    info = selfpretrain.ensure_pretrained(data, s, args.budget, args.encoder,
+    info = pretraining.ensure_pretrained(data, s, args.budget, args.encoder,
                                           encoder_kwargs(args.encoder, s), threads=args.threads,
                                           seed=args.seed, root=args.out)
     for key in ("resnet_weights", "point_weights"):

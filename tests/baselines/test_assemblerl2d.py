@@ -4,8 +4,7 @@ import numpy as np
 import pytest
 import torch
 
-from baselines import training
-from baselines.assemblerl2d import SETTINGS, AssembleRL2D, torch_seed_of
+from baselines.assemblerl2d import SETTINGS, AssembleRL2D, torch_seed_of, training
 from benchmark import runner
 from benchmark.budget import get_budget
 from benchmark.cli import main

@@ -19,10 +19,10 @@ furniture, two heads:
     point encoder taught it alone invites the cloud-only shortcut the shuffled-drawing
     ablation tests for.
 
-Loss: the sum of the heads' cross-entropies; AdamW (lr 1e-3, :func:`baselines.training.
+Loss: the sum of the heads' cross-entropies; AdamW (lr 1e-3, :func:`baselines.assemblerl2d.training.
 make_optimizer`), the thesis' linear annealing; drawings with the training's random
 affine augmentation at the budget's image size; clouds with the baseline's fixed point
-subset per state. Deterministic (seeded generators, :func:`baselines.training.
+subset per state. Deterministic (seeded generators, :func:`baselines.assemblerl2d.training.
 torch_context`). A checkpoint holds the encoder's state dict, its metadata and curves;
 a model card (``README.md``) is written beside it. :func:`ensure_pretrained` caches
 checkpoints by the dataset's fingerprint; the ``cpu`` budget of ``assemblerl2d`` uses
@@ -113,7 +113,7 @@ def _train(encode, heads, inputs, labels: dict, *, epochs: int, per_epoch: int |
     import torch
     from torch import nn
 
-    from baselines.training import make_optimizer
+    from baselines.assemblerl2d.training import make_optimizer
 
     n = len(next(iter(labels.values())))
     ys = {k: torch.from_numpy(v) for k, v in labels.items()}
@@ -169,7 +169,7 @@ def pretrain_drawings(data, settings, *, epochs: int, per_epoch: int | None,
     from torch import nn
 
     from baselines import models
-    from baselines.training import torch_context
+    from baselines.assemblerl2d.training import torch_context
 
     view_ids, labels, sizes = drawing_labels(data)
     keep = _sample(view_ids, max_views, "views")
@@ -208,7 +208,12 @@ def pretrain_points(data, settings, encoder: str, encoder_kwargs: dict, *, epoch
     from torch import nn
 
     from baselines import models
-    from baselines.training import attach_geometry, batch_geometry, point_subset, torch_context
+    from baselines.assemblerl2d.training import (
+        attach_geometry,
+        batch_geometry,
+        point_subset,
+        torch_context,
+    )
 
     state_ids, labels, sizes = cloud_labels(data)
     keep = _sample(state_ids, max_states, "states")
@@ -228,7 +233,7 @@ def pretrain_points(data, settings, encoder: str, encoder_kwargs: dict, *, epoch
             torch.default_generator.manual_seed(seed)
             enc = models.point_encoder(encoder, **encoder_kwargs)
             heads = nn.ModuleDict({k: nn.Linear(models.FEATURE_DIM, sizes[k]) for k in labels})
-        from baselines.training import Inputs
+        from baselines.assemblerl2d.training import Inputs
 
         held = attach_geometry(Inputs(
             view_index=torch.zeros(0, dtype=torch.long), state_index=torch.zeros(0),
@@ -266,13 +271,14 @@ CARD = """# Pretrained {what} ({encoder}), assembly2d own-data stand-in
 - Final train accuracy per head: {accuracies}.
 - Use: `python -m benchmark evaluate --baselines assemblerl2d {flag} {path}`
   (the `cpu` budget finds it by the dataset fingerprint without the flag).
-- Why: ImageNet/ModelNet40 weights cannot be downloaded here (baselines/selfpretrain.py).
+- Why: ImageNet/ModelNet40 weights cannot be downloaded here
+  (baselines/assemblerl2d/pretraining.py).
 """
 
 
 def save(blob: dict, path: str | Path) -> Path:
     """Write the checkpoint and its model card (``README.md`` beside it), atomically."""
-    from baselines.training import save_blob
+    from baselines.assemblerl2d.training import save_blob
     from builder.store import atomic_write_text
 
     path = save_blob(blob, path)

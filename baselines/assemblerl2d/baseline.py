@@ -1,189 +1,46 @@
-"""The AssembleRL-2D thesis model as benchmark baselines.
+"""The AssembleRL-2D baselines: :class:`AssembleRL2D` and its registered variants.
 
-Registered variants (same network and training, see :mod:`baselines.models`):
-
-``assemblerl2d``
-    ResNet18 + PPFNet, one model **per class** trained on that class's training
-    pairs, as in the thesis; a pair is scored by the model of its drawing's class.
-``assemblerl2d-all``
-    ResNet18 + PPFNet, **one model over all classes**.
-``assemblerl2d-pointnet2``, ``assemblerl2d-pointnet2-all``
-    The ablation: PointNet++ instead of PPFNet (per class / one model).
-
-Training (the thesis): sigmoid focal loss (``torchvision.ops.sigmoid_focal_loss``,
-alpha off, gamma 2); AdamW with learning rates 1e-4 (ResNet18), 1e-3 (point
-encoder), 1e-4 (MLP); linear annealing per epoch ``lr = (1 - (epoch - 1) / E) * lr0``;
-seed 8 (the harness's seed ``k`` trains with torch seed ``8 + k``: seed 0 is the
-thesis' seed). The budget (:data:`SETTINGS`) sets the epochs, image size, points per
-cloud, training pairs per epoch (drawn afresh each epoch without replacement from the
-harness's capped training pairs) and validation pairs; per class, each class model
-gets an equal share of the pairs per epoch, so both variants cost the same.
-
-Determinism: weights are initialized under ``torch.random.fork_rng`` with a fixed
-seed (the global RNG is left as it was); the data order comes from a seeded
-``torch.Generator`` given to the DataLoader's sampler, the augmentation from another;
-``torch.use_deterministic_algorithms(True)`` and a fixed thread count hold during
-``fit``/``predict`` (and are restored after). Same seed, device and thread count give
-the same scores.
-
-Options (``python -m benchmark evaluate --checkpoint PATH --resnet-weights PATH
---point-weights PATH`` or ``--option name=value``): ``checkpoint`` loads a trained model
-instead of training; ``resnet_weights`` a local torchvision ResNet18 state dict;
-``point_weights`` a point encoder pretrained by :mod:`baselines.pretrain`.
-After a run, :meth:`AssembleRL2D.save_artifacts` writes the checkpoint
-(``<results>/models/<stem>/model.pt``) and its model card (``README.md`` beside it,
-from ``cards/model_card.md``).
+torch is imported when a model is built (:mod:`baselines.assemblerl2d.training`), not
+when the registry imports this module.
 """
 
 from __future__ import annotations
 
-import hashlib
-import os
-import resource
-import string
-import sys
 import time
-from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
+from baselines.assemblerl2d.config import (
+    CHECKPOINT_FORMAT,
+    CHECKPOINT_VERSION,
+    FOCAL_ALPHA,
+    FOCAL_GAMMA,
+    LEARNING_RATES,
+    THESIS_FIGURES,
+    WEIGHT_DECAY,
+    Settings,
+    encoder_kwargs,
+    peak_rss_mb,
+    settings_for,
+    threads_of,
+    torch_seed_of,
+)
+from baselines.assemblerl2d.model_card import (
+    _file_id,
+    write_model_card,
+)
 from benchmark.data import PairSet
 from benchmark.interfaces import Baseline
 from benchmark.registry import get_task, register_baseline
 from builder.errors import ConfigError, DatasetError
-from builder.geometry import rng_for, stable_seed
-
-THESIS_SEED = 8
-LEARNING_RATES = {"resnet18": 1e-4, "points": 1e-3, "mlp": 1e-4}
-FOCAL_ALPHA = -1.0  # torchvision: a negative alpha switches the class weighting off
-FOCAL_GAMMA = 2.0
-WEIGHT_DECAY = 0.01  # AdamW's default
-CHECKPOINT_FORMAT = "assembly2d.assemblerl2d"
-CHECKPOINT_VERSION = 1
-CARD_TEMPLATE = Path(__file__).resolve().parents[1] / "cards" / "model_card.md"
-#: The thesis' reported figures (per class), shown next to ours in cards and leaderboard.
-THESIS_FIGURES = ("train accuracy > 95%, validation accuracy > 90%, "
-                  "test ≈ 80% (bookcase and table)")
+from builder.geometry import rng_for
 
 
-@dataclass(frozen=True)
-class Settings:
-    """What a budget means for this model (epochs come from the budget itself).
-
-    Attributes
-    ----------
-    image_size : int
-        Crop size (the thesis: 224, after a resize to 256); smaller is cheaper.
-    n_points : int
-        Points per cloud (a fixed subset per state; the dataset has 2048).
-    pairs_per_epoch : int or None
-        Training pairs drawn per epoch (``None``: all of them).
-    batch_size : int
-    val_pairs : int or None
-        Validation pairs scored after each epoch (a fixed stratified sample).
-    knn : int
-        PPFNet neighbourhood size (the point itself included).
-    pointnet2_ratios, pointnet2_k :
-        PointNet++ centroid fractions and ball size.
-    threads : int or None
-        torch CPU threads (``None``: the cores, :func:`cpu_cores`); ``ASSEMBLY2D_TORCH_THREADS``
-        overrides. Results are reproducible for a fixed thread count.
-    eval_batch : int
-        Batch size of feature extraction at inference.
-    """
-
-    image_size: int
-    n_points: int
-    pairs_per_epoch: int | None
-    batch_size: int
-    val_pairs: int | None
-    knn: int = 16
-    pointnet2_ratios: tuple[float, float] = (0.5, 0.25)
-    pointnet2_k: int = 64
-    threads: int | None = 1
-    eval_batch: int = 64
-
-    def to_dict(self) -> dict:
-        d = asdict(self)
-        d["pointnet2_ratios"] = list(self.pointnet2_ratios)
-        return d
-
-
-SETTINGS: dict[str, Settings] = {
-    # seconds: for tests
-    "smoke": Settings(image_size=32, n_points=128, pairs_per_epoch=32, batch_size=16,
-                      val_pairs=32, knn=8, pointnet2_ratios=(0.25, 0.25), pointnet2_k=16),
-    # ~15 minutes on 2 shared cores, torch threads = the cores (docs/benchmark.md): small
-    # inputs and batches buy optimizer steps, which is what learning needs here
-    "cpu": Settings(image_size=64, n_points=256, pairs_per_epoch=4_000, batch_size=16,
-                    val_pairs=500, pointnet2_ratios=(0.25, 0.25), pointnet2_k=32,
-                    threads=None),
-    # the thesis: 224 px, every training pair each epoch, 2048 points
-    "full": Settings(image_size=224, n_points=2048, pairs_per_epoch=None, batch_size=32,
-                     val_pairs=None, threads=None),
-}
-
-
-def settings_for(budget_name: str) -> Settings:
-    try:
-        return SETTINGS[budget_name]
-    except KeyError:
-        from builder.errors import UnknownNameError
-
-        raise UnknownNameError("budget", budget_name, SETTINGS) from None
-
-
-def torch_seed_of(seed: int) -> int:
-    """The torch seed of harness seed ``seed``: 8 + seed (seed 0 is the thesis' 8)."""
-    return THESIS_SEED + int(seed)
-
-
-def sub_seed(torch_seed: int, *purpose: object) -> int:
-    """A seed for one purpose (data order, augmentation), stable across runs."""
-    return stable_seed("assemblerl2d", torch_seed, *purpose) % (1 << 63)
-
-
-def threads_of(settings: Settings) -> int:
-    """torch CPU threads: ``ASSEMBLY2D_TORCH_THREADS``, else the settings' count."""
-    env = os.environ.get("ASSEMBLY2D_TORCH_THREADS")
-    if env:
-        try:
-            n = int(env)
-        except ValueError:
-            raise ConfigError(f"ASSEMBLY2D_TORCH_THREADS={env!r}: expected an integer") from None
-        if n < 1:
-            raise ConfigError(f"ASSEMBLY2D_TORCH_THREADS={env!r}: expected >= 1")
-        return n
-    return settings.threads or cpu_cores()
-
-
-def cpu_cores() -> int:
-    """The cores this process may run on (the affinity mask where the OS has one)."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # macOS, Windows
-        return os.cpu_count() or 1
-
-
-def encoder_kwargs(encoder: str, settings: Settings) -> dict:
-    """The point encoder's constructor arguments under ``settings``."""
-    if encoder == "ppfnet":
-        return {"k": settings.knn}
-    return {"ratios": settings.pointnet2_ratios, "k": settings.pointnet2_k}
-
-
-def peak_rss_mb() -> float:
-    """Peak resident memory of this process so far (MiB; ``ru_maxrss``)."""
-    kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    return kb / 1024 / (1024 if sys.platform == "darwin" else 1)
-
-
-# ---------------------------------------------------------------------- baselines
 class AssembleRL2D(Baseline):
     """ResNet18 + PPFNet + MLP (the AssembleRL-2D thesis model), one model per class.
 
-    torch is imported when a model is built (:mod:`baselines.training`), not when the
+    torch is imported when a model is built (:mod:`baselines.assemblerl2d.training`), not when the
     registry imports this module.
     """
 
@@ -195,7 +52,7 @@ class AssembleRL2D(Baseline):
         "checkpoint": "load this trained model (model.pt of an earlier run) instead of training",
         "resnet_weights": "local torchvision ResNet18 state dict to start from",
         "point_weights": "point encoder pretrained by 'python -m baselines.pretrain'",
-        "pretrained": "own-data pretraining of both encoders (baselines/selfpretrain.py): "
+        "pretrained": "own-data pretraining of both encoders (assemblerl2d/pretraining.py): "
                       "'auto' (the cpu budget's default: on this dataset's train split, "
                       "cached by fingerprint), 'none', or a built dataset folder to "
                       "pretrain on (its train furniture must not be evaluated here)",
@@ -223,7 +80,8 @@ class AssembleRL2D(Baseline):
         return encoder_kwargs(self.encoder, settings)
 
     def _new_net(self, settings: Settings):
-        from baselines import models, training
+        from baselines import models
+        from baselines.assemblerl2d import training
 
         net = training.new_net(self.encoder, self.encoder_kwargs(settings), self.torch_seed,
                                self.opts.get("resnet_weights"))
@@ -240,7 +98,7 @@ class AssembleRL2D(Baseline):
 
     # ------------------------------------------------------------------- fitting
     def fit(self, pairs: PairSet) -> None:
-        from baselines import training as T
+        from baselines.assemblerl2d import training as T
 
         if self.opts.get("checkpoint"):
             self._load_checkpoint(self.opts["checkpoint"])
@@ -307,7 +165,7 @@ class AssembleRL2D(Baseline):
         mode = self.opts.get("pretrained") or ("auto" if self.budget.name == "cpu" else "none")
         if mode == "none":
             return {"source": "none"}
-        from baselines import selfpretrain
+        from baselines.assemblerl2d import pretraining
         from benchmark.data import BenchmarkData
 
         data = pairs.data if mode == "auto" else BenchmarkData(mode)
@@ -320,7 +178,7 @@ class AssembleRL2D(Baseline):
                 raise ConfigError(
                     f"--option pretrained={mode}: its training furniture include "
                     f"{', '.join(leak[:3])}{' ...' if len(leak) > 3 else ''}, held out here")
-        info = selfpretrain.ensure_pretrained(
+        info = pretraining.ensure_pretrained(
             data, self.settings, self.budget.name, self.encoder,
             self.encoder_kwargs(self.settings), threads=threads_of(self.settings))
         self.opts["resnet_weights"] = info["resnet_weights"]
@@ -341,7 +199,7 @@ class AssembleRL2D(Baseline):
         return out
 
     def _val_inputs(self, pairs: PairSet):
-        from baselines.training import load_inputs
+        from baselines.assemblerl2d.training import load_inputs
         from benchmark.runner import cap_pairs
 
         try:
@@ -353,7 +211,7 @@ class AssembleRL2D(Baseline):
 
     def _train_eval_inputs(self, pairs: PairSet):
         """A fixed sample of training pairs, scored in eval mode after training."""
-        from baselines.training import load_inputs
+        from baselines.assemblerl2d.training import load_inputs
         from benchmark.runner import cap_pairs
 
         sub = cap_pairs(pairs, self.settings.val_pairs,
@@ -362,7 +220,7 @@ class AssembleRL2D(Baseline):
 
     # ---------------------------------------------------------------- predicting
     def predict(self, pairs: PairSet) -> np.ndarray:
-        from baselines import training as T
+        from baselines.assemblerl2d import training as T
 
         if not self.nets:
             raise RuntimeError(f"{self.name}: predict() before fit()")
@@ -444,7 +302,7 @@ class AssembleRL2D(Baseline):
 
     def save_checkpoint(self, path: str | Path) -> Path:
         """Write the trained model(s) atomically; returns the path."""
-        from baselines.training import save_blob
+        from baselines.assemblerl2d.training import save_blob
 
         return save_blob(self.checkpoint_blob(), path)
 
@@ -457,7 +315,8 @@ class AssembleRL2D(Baseline):
         self._load_checkpoint(path, check_seed=False)
 
     def _load_checkpoint(self, path: str | Path, *, check_seed: bool = True) -> None:
-        from baselines import models, training
+        from baselines import models
+        from baselines.assemblerl2d import training
 
         blob = models.load_state_dict(path, "--checkpoint")
         if blob.get("format") != CHECKPOINT_FORMAT or "models" not in blob:
@@ -503,121 +362,6 @@ class AssembleRL2D(Baseline):
         return written
 
 
-def _file_id(path) -> dict | None:
-    """Path and sha256 of an input file (recorded so a result names its weights)."""
-    if not path:
-        return None
-    p = Path(path)
-    h = hashlib.sha256()
-    with open(p, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return {"path": str(p), "sha256": h.hexdigest()}
-
-
-# ---------------------------------------------------------------------- model card
-def _fmt(m: dict | None) -> str:
-    if not m or m.get("value") is None:
-        return "–"
-    ci = m.get("ci95")
-    return f"{m['value']:.3f} [{ci[0]:.3f}, {ci[1]:.3f}]" if ci else f"{m['value']:.3f}"
-
-
-def _pct(x) -> str:
-    return "–" if x is None else f"{100 * x:.1f}%"
-
-
-def class_table(record: dict) -> str:
-    """Per class: our train/val accuracy, test accuracy and AUROC [95% CI]; the thesis'."""
-    per = (record.get("training") or {}).get("per_class", {})
-    rows = ["| class | train acc. (running) | train acc. (eval) | val acc. | test acc. | "
-            "test AUROC [95% CI] | hard-tier AUROC |", "|---|---:|---:|---:|---:|---:|---:|"]
-    for cls in sorted(set(per) | set(record["per_class"])):
-        t = per.get(cls, {})
-        test = record["per_class"].get(cls, {})
-        hard = record["hard"]["per_class"].get(cls, {})
-        rows.append(
-            f"| {cls} | {_pct(t.get('train_accuracy'))} | {_pct(t.get('train_eval_accuracy'))} "
-            f"| {_pct(t.get('val_accuracy'))} | {_fmt(test.get('accuracy'))} | "
-            f"{_fmt(test.get('auroc'))} | {_fmt(hard.get('auroc'))} |")
-    m = record["metrics"]
-    rows.append(f"| **all** | | | | {_fmt(m['accuracy'])} | {_fmt(m['auroc'])} | "
-                f"{_fmt(record['hard']['metrics']['auroc'])} |")
-    return "\n".join(rows)
-
-
-def curves_table(report: dict) -> str:
-    rows = ["| model | epoch | lr factor | train loss | train acc. | val loss | val acc. |",
-            "|---|---:|---:|---:|---:|---:|---:|"]
-    for key, c in sorted((report.get("curves") or {}).items()):
-        for i, e in enumerate(c["epoch"]):
-            vl, va = c["val_loss"][i], c["val_accuracy"][i]
-            rows.append(
-                f"| {key} | {e} | {c['lr_factor'][i]:.2f} | {c['train_loss'][i]:.4f} | "
-                f"{_pct(c['train_accuracy'][i])} | {'–' if vl is None else f'{vl:.4f}'} | "
-                f"{_pct(va)} |")
-    return "\n".join(rows)
-
-
-def write_model_card(path: str | Path, model: AssembleRL2D, record: dict,
-                     checkpoint: Path) -> Path:
-    """Fill ``cards/model_card.md`` for a trained (or loaded) model; written atomically."""
-    from builder.store import atomic_write_text
-
-    rep = model.report or {}
-    cfg = record.get("baseline_config") or model.config()
-    s = model.settings
-    tp = rep.get("throughput") or {}
-    trained = model.trained_on or {}
-    ds = record["dataset"]
-    budget = (model.checkpoint_meta or {}).get("budget") or record["budget"]
-    values = {
-        "name": model.name,
-        "description": model.description,
-        "encoder": "PPFNet" if model.encoder == "ppfnet" else "PointNet++",
-        "variant": "one model per class (the thesis)" if model.per_class
-                   else "one model over all classes",
-        "models": ", ".join(sorted(model.nets)),
-        "dataset": ds["name"], "dataset_version": ds["version"],
-        "fingerprint": ds["fingerprint"],
-        "train_task": trained.get("task", record["task"]),
-        "train_split": trained.get("split", "train"),
-        "n_train_pairs": str(trained.get("n_pairs", record.get("n_train_pairs"))),
-        "train_dataset": (trained.get("dataset") or {}).get("version", ds["version"]),
-        "task": record["task"], "split": record["split"],
-        "n_test_pairs": str(record["metrics"]["n"]),
-        "budget": budget["name"], "epochs": str(budget["epochs"]),
-        "image_size": str(s.image_size), "resize": str(round(s.image_size * 256 / 224)),
-        "n_points": str(s.n_points),
-        "pairs_per_epoch": "all" if s.pairs_per_epoch is None else str(s.pairs_per_epoch),
-        "batch_size": str(s.batch_size),
-        "val_pairs": "all" if s.val_pairs is None else str(s.val_pairs),
-        "lr_resnet": f"{LEARNING_RATES['resnet18']:g}",
-        "lr_points": f"{LEARNING_RATES['points']:g}",
-        "lr_mlp": f"{LEARNING_RATES['mlp']:g}",
-        "torch_seed": str(model.torch_seed), "seed": str(model.seed),
-        "device": rep.get("device", record["budget"]["device"]),
-        "threads": str(rep.get("threads", "–")),
-        "hardware": f"{record['hardware']['cpu']} ({record['hardware']['cpu_count']} cores)"
-                    + (f", {record['hardware']['gpu']}" if record["hardware"].get("gpu") else ""),
-        "pairs_per_s": "–" if tp.get("pairs_per_s") is None else f"{tp['pairs_per_s']:.1f}",
-        "train_pairs": str(tp.get("train_pairs", "–")),
-        "train_seconds": "–" if tp.get("train_seconds") is None else f"{tp['train_seconds']:.0f}",
-        "peak_rss_mb": "–" if rep.get("peak_rss_mb") is None else f"{rep['peak_rss_mb']:.0f}",
-        "resnet_weights": (cfg.get("resnet_weights") or {}).get("path", "none (random init)"),
-        "point_weights": (cfg.get("point_weights") or {}).get("path", "none (random init)"),
-        "checkpoint": str(checkpoint),
-        "code_version": record["code_version"],
-        "class_table": class_table(record),
-        "curves_table": curves_table(rep),
-        "thesis": THESIS_FIGURES,
-        "created": record["created"],
-    }
-    text = string.Template(CARD_TEMPLATE.read_text()).substitute(values)
-    return atomic_write_text(path, text)
-
-
-# ----------------------------------------------------------------------- variants
 @register_baseline("assemblerl2d")
 class AssembleRL2DPerClass(AssembleRL2D):
     __doc__ = AssembleRL2D.__doc__

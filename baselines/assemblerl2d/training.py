@@ -21,7 +21,7 @@ from torch.utils.data import DataLoader, RandomSampler, TensorDataset
 from torchvision.ops import sigmoid_focal_loss
 
 from baselines import models
-from baselines.assemblerl2d import (
+from baselines.assemblerl2d.config import (
     FOCAL_ALPHA,
     FOCAL_GAMMA,
     LEARNING_RATES,

@@ -1,22 +1,23 @@
 import numpy as np
 import torch
 
-from baselines import pretrain, selfpretrain
+from baselines import pretrain
+from baselines.assemblerl2d import pretraining
 from benchmark.budget import get_budget
 from benchmark.registry import get_baseline, get_task
 
 
 def test_labels_come_from_training_furniture_only(synthetic_data):
-    views, labels, sizes = selfpretrain.drawing_labels(synthetic_data)
+    views, labels, sizes = pretraining.drawing_labels(synthetic_data)
     v = synthetic_data.views.set_index("view_id")
     assert (v.loc[views, "split"] == "train").all() and len(views) > 0
     assert set(labels) == {"class", "azimuth", "parts"}
-    assert labels["azimuth"].max() < selfpretrain.AZIMUTH_BINS
+    assert labels["azimuth"].max() < pretraining.AZIMUTH_BINS
     assert sizes["classes"] == sorted(v.loc[views, "class"].unique())
-    states, cl, _ = selfpretrain.cloud_labels(synthetic_data)
+    states, cl, _ = pretraining.cloud_labels(synthetic_data)
     s = synthetic_data.states.set_index("state_id")
     assert (s.loc[states, "split"] == "train").all()
-    assert set(cl) == {"class", "placed"} and cl["placed"].max() < selfpretrain.COUNT_BINS
+    assert set(cl) == {"class", "placed"} and cl["placed"].max() < pretraining.COUNT_BINS
     assert len(np.unique(cl["placed"])) > 1  # incomplete states differ from complete ones
 
 
@@ -42,7 +43,7 @@ def test_baseline_starts_from_own_pretraining(synthetic_data, tmp_path, monkeypa
     cls = get_baseline("assemblerl2d-all")
     m = cls(seed=0, budget=get_budget("smoke"), options={"pretrained": "auto"})
     seen = {}
-    from baselines import training
+    from baselines.assemblerl2d import training
 
     train_model = training.train_model
 

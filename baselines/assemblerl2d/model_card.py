@@ -1,0 +1,136 @@
+"""The model card of a trained AssembleRL-2D model (``README.md`` beside its checkpoint),
+from the packaged template ``cards/model_card.md``."""
+
+from __future__ import annotations
+
+import hashlib
+import string
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from baselines.assemblerl2d.config import (
+    LEARNING_RATES,
+    THESIS_FIGURES,
+)
+
+if TYPE_CHECKING:
+    from baselines.assemblerl2d.baseline import AssembleRL2D
+
+CARD_TEMPLATE = Path(__file__).resolve().parents[2] / "cards" / "model_card.md"
+
+
+def _file_id(path) -> dict | None:
+    """Path and sha256 of an input file (recorded so a result names its weights)."""
+    if not path:
+        return None
+    p = Path(path)
+    h = hashlib.sha256()
+    with open(p, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return {"path": str(p), "sha256": h.hexdigest()}
+
+
+# ---------------------------------------------------------------------- model card
+def _fmt(m: dict | None) -> str:
+    if not m or m.get("value") is None:
+        return "–"
+    ci = m.get("ci95")
+    return f"{m['value']:.3f} [{ci[0]:.3f}, {ci[1]:.3f}]" if ci else f"{m['value']:.3f}"
+
+
+def _pct(x) -> str:
+    return "–" if x is None else f"{100 * x:.1f}%"
+
+
+def class_table(record: dict) -> str:
+    """Per class: our train/val accuracy, test accuracy and AUROC [95% CI]; the thesis'."""
+    per = (record.get("training") or {}).get("per_class", {})
+    rows = ["| class | train acc. (running) | train acc. (eval) | val acc. | test acc. | "
+            "test AUROC [95% CI] | hard-tier AUROC |", "|---|---:|---:|---:|---:|---:|---:|"]
+    for cls in sorted(set(per) | set(record["per_class"])):
+        t = per.get(cls, {})
+        test = record["per_class"].get(cls, {})
+        hard = record["hard"]["per_class"].get(cls, {})
+        rows.append(
+            f"| {cls} | {_pct(t.get('train_accuracy'))} | {_pct(t.get('train_eval_accuracy'))} "
+            f"| {_pct(t.get('val_accuracy'))} | {_fmt(test.get('accuracy'))} | "
+            f"{_fmt(test.get('auroc'))} | {_fmt(hard.get('auroc'))} |")
+    m = record["metrics"]
+    rows.append(f"| **all** | | | | {_fmt(m['accuracy'])} | {_fmt(m['auroc'])} | "
+                f"{_fmt(record['hard']['metrics']['auroc'])} |")
+    return "\n".join(rows)
+
+
+def curves_table(report: dict) -> str:
+    rows = ["| model | epoch | lr factor | train loss | train acc. | val loss | val acc. |",
+            "|---|---:|---:|---:|---:|---:|---:|"]
+    for key, c in sorted((report.get("curves") or {}).items()):
+        for i, e in enumerate(c["epoch"]):
+            vl, va = c["val_loss"][i], c["val_accuracy"][i]
+            rows.append(
+                f"| {key} | {e} | {c['lr_factor'][i]:.2f} | {c['train_loss'][i]:.4f} | "
+                f"{_pct(c['train_accuracy'][i])} | {'–' if vl is None else f'{vl:.4f}'} | "
+                f"{_pct(va)} |")
+    return "\n".join(rows)
+
+
+def write_model_card(path: str | Path, model: AssembleRL2D, record: dict,
+                     checkpoint: Path) -> Path:
+    """Fill ``cards/model_card.md`` for a trained (or loaded) model; written atomically."""
+    from builder.store import atomic_write_text
+
+    rep = model.report or {}
+    cfg = record.get("baseline_config") or model.config()
+    s = model.settings
+    tp = rep.get("throughput") or {}
+    trained = model.trained_on or {}
+    ds = record["dataset"]
+    budget = (model.checkpoint_meta or {}).get("budget") or record["budget"]
+    values = {
+        "name": model.name,
+        "description": model.description,
+        "encoder": "PPFNet" if model.encoder == "ppfnet" else "PointNet++",
+        "variant": "one model per class (the thesis)" if model.per_class
+                   else "one model over all classes",
+        "models": ", ".join(sorted(model.nets)),
+        "dataset": ds["name"], "dataset_version": ds["version"],
+        "fingerprint": ds["fingerprint"],
+        "train_task": trained.get("task", record["task"]),
+        "train_split": trained.get("split", "train"),
+        "n_train_pairs": str(trained.get("n_pairs", record.get("n_train_pairs"))),
+        "train_dataset": (trained.get("dataset") or {}).get("version", ds["version"]),
+        "task": record["task"], "split": record["split"],
+        "n_test_pairs": str(record["metrics"]["n"]),
+        "budget": budget["name"], "epochs": str(budget["epochs"]),
+        "image_size": str(s.image_size), "resize": str(round(s.image_size * 256 / 224)),
+        "n_points": str(s.n_points),
+        "pairs_per_epoch": "all" if s.pairs_per_epoch is None else str(s.pairs_per_epoch),
+        "batch_size": str(s.batch_size),
+        "val_pairs": "all" if s.val_pairs is None else str(s.val_pairs),
+        "lr_resnet": f"{LEARNING_RATES['resnet18']:g}",
+        "lr_points": f"{LEARNING_RATES['points']:g}",
+        "lr_mlp": f"{LEARNING_RATES['mlp']:g}",
+        "torch_seed": str(model.torch_seed), "seed": str(model.seed),
+        "device": rep.get("device", record["budget"]["device"]),
+        "threads": str(rep.get("threads", "–")),
+        "hardware": f"{record['hardware']['cpu']} ({record['hardware']['cpu_count']} cores)"
+                    + (f", {record['hardware']['gpu']}" if record["hardware"].get("gpu") else ""),
+        "pairs_per_s": "–" if tp.get("pairs_per_s") is None else f"{tp['pairs_per_s']:.1f}",
+        "train_pairs": str(tp.get("train_pairs", "–")),
+        "train_seconds": "–" if tp.get("train_seconds") is None else f"{tp['train_seconds']:.0f}",
+        "peak_rss_mb": "–" if rep.get("peak_rss_mb") is None else f"{rep['peak_rss_mb']:.0f}",
+        "resnet_weights": (cfg.get("resnet_weights") or {}).get("path", "none (random init)"),
+        "point_weights": (cfg.get("point_weights") or {}).get("path", "none (random init)"),
+        "checkpoint": str(checkpoint),
+        "code_version": record["code_version"],
+        "class_table": class_table(record),
+        "curves_table": curves_table(rep),
+        "thesis": THESIS_FIGURES,
+        "created": record["created"],
+    }
+    text = string.Template(CARD_TEMPLATE.read_text()).substitute(values)
+    return atomic_write_text(path, text)
+
+
+# ----------------------------------------------------------------------- variants
