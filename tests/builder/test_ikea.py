@@ -173,3 +173,106 @@ def test_cli_bad_input_is_one_line(lack):
     assert "Traceback" not in out.stderr
     lines = out.stderr.strip().splitlines()
     assert len(lines) == 1 and "table_lack_0825" in lines[0] and "leg2.stl" in lines[0]
+
+
+# ------------------------------------------------ MJCF primitive geoms (toy blocks)
+TOY_BLOCKS = """<mujoco model="toy_blocks">
+  <compiler angle="degree"/>
+  <equality>
+    <weld body1="1_base" body2="2_peg"/>
+    <weld body1="1_base" body2="3_rod"/>
+  </equality>
+  <worldbody>
+    <body name="1_base" pos="0 0 0.03" quat="1 0 0 0">
+      <geom name="base_geom" type="box" pos="0 0 0" size="0.1 0.05 0.03"/>
+      <geom name="base_knob" type="sphere" pos="0.08 0 0.03" size="0.01"/>
+      <geom name="noviz_collision_base" type="box" size="0.2 0.2 0.2"/>
+      <site name="base-peg,0,180,conn_site1" pos="-0.05 0 0.03" size="0.01"/>
+      <site name="base-rod,0,180,conn_site2" pos="0.05 0 0.03" size="0.01"/>
+      <site name="1_base_top_site" pos="0 0 0.03" size="0.01"/>
+      <site name="1_base_bottom_site" pos="0 0 -0.03" size="0.01"/>
+    </body>
+    <body name="2_peg" pos="-0.05 0 0.1">
+      <geom name="peg_geom" type="cylinder" size="0.015 0.04" euler="0 0 90"/>
+      <geom name="peg_cap" type="ellipsoid" pos="0 0 0.04" size="0.02 0.01 0.005"/>
+      <site name="peg-base,0,180,conn_site1" pos="0 0 -0.04" size="0.01"/>
+      <site name="2_peg_top_site" pos="0 0 0.04" size="0.01"/>
+      <site name="2_peg_bottom_site" pos="0 0 -0.04" size="0.01"/>
+    </body>
+    <body name="3_rod" pos="0.05 0 0.06">
+      <geom name="rod_geom" type="capsule" fromto="0 0 0 0 0 0.1" size="0.01"/>
+      <site name="rod-base,0,180,conn_site1" pos="0 0 0" size="0.01"/>
+      <site name="3_rod_top_site" pos="0 0 0.11" size="0.01"/>
+      <site name="3_rod_bottom_site" pos="0 0 -0.01" size="0.01"/>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+
+
+def _toy(tmp_path, text=TOY_BLOCKS):
+    path = tmp_path / "toy_blocks.xml"
+    path.write_text(text)
+    return ikea.load(path)
+
+
+def _box(v):
+    return v.min(axis=0), v.max(axis=0)
+
+
+@pytest.mark.xfail(strict=True, reason="issue 16 item 8: primitive geoms are not parts yet")
+def test_primitive_geoms_are_parts_with_mjcf_sizes(tmp_path):
+    f = _toy(tmp_path)
+    assert [p.name for p in f.parts] == ["1_base", "2_peg", "3_rod"]
+    base, peg, rod = f.parts
+    # box size = half-extents; the sphere knob (radius 0.01 at x=0.08, z=0.03) pokes out
+    lo, hi = _box(base.vertices)
+    np.testing.assert_allclose(lo, [-0.1, -0.05, -0.03], atol=1e-9)
+    np.testing.assert_allclose(hi[:2], [0.1, 0.05], atol=1e-9)
+    np.testing.assert_allclose(hi[2], 0.04, atol=1e-3)  # not the 0.2 noviz collision box
+    # cylinder: radius 0.015, half-length 0.04 along local z (euler about z keeps it upright);
+    # the ellipsoid cap (0.02, 0.01, 0.005) at z=0.04 reaches z=0.045
+    lo, hi = _box(peg.vertices)
+    np.testing.assert_allclose([lo[2], hi[2]], [-0.04, 0.045], atol=1e-3)
+    np.testing.assert_allclose(hi[0], 0.02, atol=1e-3)
+    np.testing.assert_allclose(hi[1], 0.015, atol=1e-3)
+    # capsule fromto (0,0,0)-(0,0,0.1), radius 0.01: z from -0.01 to 0.11
+    lo, hi = _box(rod.vertices)
+    np.testing.assert_allclose([lo[2], hi[2]], [-0.01, 0.11], atol=1e-3)
+    np.testing.assert_allclose(hi[0], 0.01, atol=1e-3)
+    assert f.welds == ((0, 1), (0, 2))
+    e = assembly.enumerate_states(f)
+    assert e.complete.n_placed == 3
+
+
+@pytest.mark.xfail(strict=True, reason="issue 16 item 8: primitive geoms are not parts yet")
+def test_primitive_geom_poses_and_fromto_directions(tmp_path):
+    text = TOY_BLOCKS.replace(
+        'type="cylinder" size="0.015 0.04" euler="0 0 90"',
+        'type="cylinder" size="0.015 0.04" euler="90 0 0"',  # lies along y now
+    ).replace('fromto="0 0 0 0 0 0.1"', 'fromto="0 0 0 0.1 0 0"')  # along +x
+    f = _toy(tmp_path, text)
+    _, peg, rod = f.parts
+    lo, hi = _box(peg.vertices)
+    np.testing.assert_allclose([lo[1], hi[1]], [-0.04, 0.04], atol=1e-3)
+    lo, hi = _box(rod.vertices)
+    np.testing.assert_allclose([lo[0], hi[0]], [-0.01, 0.11], atol=1e-3)
+    np.testing.assert_allclose([lo[2], hi[2]], [-0.01, 0.01], atol=1e-3)
+    # quat w x y z: 90 degrees about y turns the cap's 0.02 x half-axis upright
+    quat = TOY_BLOCKS.replace('type="ellipsoid" pos="0 0 0.04"',
+                              'type="ellipsoid" pos="0 0 0.04" quat="0.7071068 0 0.7071068 0"')
+    peg = _toy(tmp_path, quat).parts[1]
+    np.testing.assert_allclose(peg.vertices[:, 2].max(), 0.06, atol=1e-3)
+
+
+@pytest.mark.xfail(strict=True, reason="issue 16 item 8: primitive geoms are not parts yet")
+def test_primitive_geom_errors_name_the_geom(tmp_path):
+    bad = TOY_BLOCKS.replace('type="box" pos="0 0 0" size="0.1 0.05 0.03"', 'type="box"')
+    with pytest.raises(FurnitureError, match="base_geom.*size"):
+        _toy(tmp_path, bad)
+    bad = TOY_BLOCKS.replace('size="0.015 0.04"', 'size="-0.015 0.04"')
+    with pytest.raises(FurnitureError, match="peg_geom"):
+        _toy(tmp_path, bad)
+    bad = TOY_BLOCKS.replace('type="capsule"', 'type="hfield"')
+    with pytest.raises(FurnitureError, match="hfield"):
+        _toy(tmp_path, bad)
