@@ -7,6 +7,9 @@ Encoding (clvrai/furniture, ``furniture/env/models/assets/objects``):
 - a body may hold several mesh geoms, each with its own ``pos``/``quat``; meshes are
   declared in ``<asset>`` with a per-axis ``scale``; ``noviz_*`` geoms are collision
   boxes and are skipped;
+- primitive geoms (``box``, ``cylinder``, ``capsule``, ``sphere``, ``ellipsoid``, as in
+  the upstream toy blocks) are part geometry too, meshed with :mod:`trimesh.creation`
+  in MJCF's size semantics (:func:`primitive_mesh`);
 - ``<site name="A-B,ang1,ang2,...,conn_siteN">`` is a connector with label pair A-B
   and allowed angles (none listed = any rotation); ``*_top_site``, ``*_bottom_site``
   and ``*_corner_siteN`` are landmarks; other sites are ignored;
@@ -96,6 +99,75 @@ def _load_stl(path: Path, fid: str) -> tuple[np.ndarray, np.ndarray]:
     return v, f
 
 
+#: Geom types read as part geometry (MJCF's default type is sphere).
+PRIMITIVES = ("box", "cylinder", "capsule", "sphere", "ellipsoid")
+#: Sizes MJCF reads per primitive: (numbers needed, numbers needed with ``fromto``).
+_SIZE_N = {"box": (3, 2), "cylinder": (2, 1), "capsule": (2, 1), "sphere": (1, 1),
+           "ellipsoid": (3, 2)}
+
+
+def _is_part_geom(g: ET.Element) -> bool:
+    """Every visual geom of a body (other types than mesh and PRIMITIVES are refused later)."""
+    return not (g.get("name") or "").startswith("noviz")
+
+
+def primitive_mesh(g: ET.Element, fid: str, path: Path, degrees: bool):
+    """Vertices and faces of a primitive geom in its body's frame.
+
+    MJCF size semantics: ``box`` half-extents (x, y, z); ``cylinder`` and ``capsule``
+    radius and half-length of the cylindrical part along the geom's z; ``sphere``
+    radius; ``ellipsoid`` the three semi-axes. With ``fromto="x1 y1 z1 x2 y2 z2"``
+    the geom's z axis runs from the first point to the second (half-length = half
+    the distance, ``pos``/``quat`` ignored, as MuJoCo does) and only the other sizes
+    are read.
+
+    Returns
+    -------
+    vertices : (n, 3) float64
+    faces : (m, 3) int64
+    """
+    import trimesh
+
+    kind = g.get("type") or "sphere"
+    name = g.get("name") or kind
+    if kind not in PRIMITIVES:
+        raise FurnitureError(fid, path, f"geom {name!r}: type {kind!r} is not supported")
+    if g.get("size") is None:
+        raise FurnitureError(fid, path, f"geom {name!r} ({kind}) needs a size")
+    size = _floats(g.get("size"), len(g.get("size").split()), f"geom {name!r} size", fid, path)
+    fromto = _floats(g.get("fromto"), 6, f"geom {name!r} fromto", fid, path)
+    if fromto is not None and kind == "sphere":
+        fromto = None  # MuJoCo ignores fromto on spheres
+    need = _SIZE_N[kind][1 if fromto is not None else 0]
+    if len(size) < need or not (size[:need] > 0).all():
+        raise FurnitureError(
+            fid, path, f"geom {name!r} ({kind}) needs {need} positive size value(s), "
+            f"got {g.get('size')!r}")
+    size = size[:need]
+    if fromto is not None:
+        a, b = fromto[:3], fromto[3:]
+        half = float(np.linalg.norm(b - a)) / 2.0
+        if half <= 0:
+            raise FurnitureError(fid, path, f"geom {name!r}: fromto points coincide")
+        pose = np.eye(4)
+        pose[:3, :3] = trimesh.geometry.align_vectors([0.0, 0.0, 1.0], (b - a) / (2 * half))[:3, :3]
+        pose[:3, 3] = (a + b) / 2.0
+        size = np.append(size, half)
+    else:
+        pose = _local_pose(g, fid, path, degrees)
+    if kind == "box":
+        mesh = trimesh.creation.box(extents=2.0 * size)
+    elif kind == "cylinder":
+        mesh = trimesh.creation.cylinder(radius=size[0], height=2.0 * size[1], sections=32)
+    elif kind == "capsule":
+        mesh = trimesh.creation.capsule(height=2.0 * size[1], radius=size[0], count=[32, 32])
+    else:  # sphere, ellipsoid: a unit icosphere scaled per axis
+        mesh = trimesh.creation.icosphere(subdivisions=2, radius=1.0)
+        mesh.apply_scale(np.broadcast_to(size, 3) if kind == "ellipsoid" else size[0])
+    v = geometry.transform_points(pose, np.asarray(mesh.vertices, dtype=np.float64))
+    return v, np.asarray(mesh.faces, dtype=np.int64)
+
+
 def parse_site(name: str, part: int, frame: np.ndarray) -> Site | None:
     """A :class:`Site` from an XML site name, or ``None`` for sites that are neither."""
     if _CONN_RE.search(name) and "," in name:
@@ -178,21 +250,20 @@ def load(xml_path: str | Path, furniture_id: str | None = None) -> Furniture:
     def visit(body: ET.Element, parent_pose: np.ndarray) -> None:
         bpose = parent_pose @ _local_pose(body, fid, path, degrees)
         name = body.get("name") or f"body{len(body_part)}"
-        geoms = [
-            g
-            for g in body.findall("geom")
-            if g.get("type") == "mesh" and not (g.get("name") or "").startswith("noviz")
-        ]
+        geoms = [g for g in body.findall("geom") if _is_part_geom(g)]
         if geoms:
             vs, fs, offset = [], [], 0
             for g in geoms:
-                mname = g.get("mesh")
-                if mname not in meshes:
-                    raise FurnitureError(
-                        fid, path, f"geom in body {name!r} names unknown mesh {mname!r}"
-                    )
-                v, f = meshes[mname]
-                v = geometry.transform_points(_local_pose(g, fid, path, degrees), v)
+                if (g.get("type") or ("mesh" if g.get("mesh") else "sphere")) != "mesh":
+                    v, f = primitive_mesh(g, fid, path, degrees)
+                else:
+                    mname = g.get("mesh")
+                    if mname not in meshes:
+                        raise FurnitureError(
+                            fid, path, f"geom in body {name!r} names unknown mesh {mname!r}"
+                        )
+                    v, f = meshes[mname]
+                    v = geometry.transform_points(_local_pose(g, fid, path, degrees), v)
                 vs.append(v)
                 fs.append(f + offset)
                 offset += len(v)

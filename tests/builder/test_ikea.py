@@ -220,7 +220,6 @@ def _box(v):
     return v.min(axis=0), v.max(axis=0)
 
 
-@pytest.mark.xfail(strict=True, reason="issue 16 item 8: primitive geoms are not parts yet")
 def test_primitive_geoms_are_parts_with_mjcf_sizes(tmp_path):
     f = _toy(tmp_path)
     assert [p.name for p in f.parts] == ["1_base", "2_peg", "3_rod"]
@@ -245,7 +244,6 @@ def test_primitive_geoms_are_parts_with_mjcf_sizes(tmp_path):
     assert e.complete.n_placed == 3
 
 
-@pytest.mark.xfail(strict=True, reason="issue 16 item 8: primitive geoms are not parts yet")
 def test_primitive_geom_poses_and_fromto_directions(tmp_path):
     text = TOY_BLOCKS.replace(
         'type="cylinder" size="0.015 0.04" euler="0 0 90"',
@@ -265,7 +263,6 @@ def test_primitive_geom_poses_and_fromto_directions(tmp_path):
     np.testing.assert_allclose(peg.vertices[:, 2].max(), 0.06, atol=1e-3)
 
 
-@pytest.mark.xfail(strict=True, reason="issue 16 item 8: primitive geoms are not parts yet")
 def test_primitive_geom_errors_name_the_geom(tmp_path):
     bad = TOY_BLOCKS.replace('type="box" pos="0 0 0" size="0.1 0.05 0.03"', 'type="box"')
     with pytest.raises(FurnitureError, match="base_geom.*size"):
