@@ -11,6 +11,7 @@ import json
 import sys
 from pathlib import Path
 
+from builder import cliargs
 from builder.errors import ConfigError, run_cli
 
 #: The hard tier is meant to defeat the bias probe (DESIGN: AUROC <= 0.6 there).
@@ -236,6 +237,8 @@ def _cmd_leaderboard(args) -> int:
     from builder.errors import DatasetError
 
     records = load_results(args.results)
+    if args.out is not None:
+        cliargs.writable_file(args.out)
     data = None
     if args.format == "html":
         if args.data is not None:
@@ -336,7 +339,7 @@ def parser() -> argparse.ArgumentParser:
     from benchmark.budget import BUDGETS
     from benchmark.leaderboard import FORMATS
 
-    ap = argparse.ArgumentParser(prog="python -m benchmark", description=__doc__.splitlines()[0])
+    ap = cliargs.OneLineParser(prog="python -m benchmark", description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="command", required=True)
     data_help = "built dataset version folder (default: the newest under data/assembly2d/)"
 
@@ -356,7 +359,7 @@ def parser() -> argparse.ArgumentParser:
     g.add_argument("--furniture", metavar="IDS", default=None,
                    help="comma-separated furniture ids instead of the task's (split 'custom'; "
                         "result files keep the task's name: use another --results folder)")
-    g.add_argument("--episodes", type=int, default=None,
+    g.add_argument("--episodes", type=cliargs.int_range(1, 100_000), default=None,
                    help="episodes per furniture and seed (default: by budget, smoke 3, cpu 20, "
                         "full 100)")
     g.add_argument("--reward-model", default="silhouette", metavar="BASELINE",
@@ -392,7 +395,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--budget", choices=sorted(BUDGETS), default="cpu",
                    help="sets the bootstrap size (default: cpu, as evaluate)")
     p.add_argument("--name", default="outside", help="baseline name in the result")
-    p.add_argument("--seed", type=int, default=0, help="seed recorded in the result")
+    p.add_argument("--seed", type=cliargs.SEED, default=0, help="seed recorded in the result")
     p.add_argument("--results", metavar="DIR", default=None,
                    help="also write <task>__<name>__seed<k>.json here")
     p.add_argument("--full", action="store_true", help="print the whole result record")
@@ -401,10 +404,12 @@ def parser() -> argparse.ArgumentParser:
     p = sub.add_parser("bench-env", help="time the assembly environment's steps on one core")
     p.add_argument("--furniture", metavar="IDS", default=None,
                    help="comma-separated ids (default: the 16 version-1 furniture)")
-    p.add_argument("--episodes", type=int, default=10, help="per furniture (the first is cold)")
+    p.add_argument("--episodes", type=cliargs.int_range(1, 100_000), default=10,
+                   help="per furniture (the first is cold)")
     p.add_argument("--policy", choices=["random", "greedy"], default="random")
     p.add_argument("--reward", choices=["oracle3d", "learned2d"], default="oracle3d")
-    p.add_argument("--n-points", type=int, default=2048, help="observed cloud size")
+    p.add_argument("--n-points", type=cliargs.int_range(16, 1 << 20), default=2048,
+                   help="observed cloud size (16 to 1048576)")
     p.add_argument("--assets", metavar="DIR", default=None)
     p.add_argument("--json", action="store_true", help="last output line: one JSON object")
     p.set_defaults(func=_cmd_bench_env)

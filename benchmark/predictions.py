@@ -3,6 +3,9 @@
 - CSV (``.csv``): a header naming ``pair_id`` and ``score`` (other columns ignored);
 - JSONL (``.jsonl``, ``.ndjson``): one object per line with ``pair_id`` and ``score``.
 
+Both are UTF-8 text (a leading byte order mark is allowed); any other suffix is an
+unknown format, refused before the file is decoded.
+
 A file is refused (:class:`PredictionsError`, one line naming the file and the
 offending lines) when it lacks pair ids of the task's evaluated split, repeats one,
 names unknown ones, or has scores that are not numbers, NaN, or outside [0, 1].
@@ -43,11 +46,21 @@ def read_predictions(path: str | Path) -> list[tuple[int, str, object]]:
     if not path.is_file():
         raise PredictionsError(f"{path}: no such file")
     suffix = path.suffix.lower()
+    # the format comes from the name, checked before any byte is decoded
+    if suffix not in (".csv", ".jsonl", ".ndjson"):
+        raise PredictionsError(f"{path}: unknown format {suffix!r} (use .csv or .jsonl)")
     rows: list[tuple[int, str, object]] = []
     try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise PredictionsError(f"{path}: unreadable ({exc})") from None
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise PredictionsError(f"{path}: unreadable ({exc.strerror or exc})") from None
+    if raw.startswith(b"PAR1") or b"\0" in raw[:4096]:
+        raise PredictionsError(f"{path}: not a text file (binary content, e.g. Parquet)")
+    try:
+        text = raw.decode("utf-8-sig")  # a byte order mark (Excel's CSV) is not data
+    except UnicodeDecodeError as exc:
+        raise PredictionsError(f"{path}: not a text file (not UTF-8: {exc.reason} "
+                               f"at byte {exc.start})") from None
     if suffix == ".csv":
         reader = csv.reader(text.splitlines())
         header = next(reader, None)
@@ -71,8 +84,6 @@ def read_predictions(path: str | Path) -> list[tuple[int, str, object]]:
             if not isinstance(obj, dict) or "pair_id" not in obj or "score" not in obj:
                 raise PredictionsError(f"{path}: line {line} lacks pair_id or score")
             rows.append((line, str(obj["pair_id"]), obj["score"]))
-    else:
-        raise PredictionsError(f"{path}: unknown format {suffix!r} (use .csv or .jsonl)")
     return rows
 
 

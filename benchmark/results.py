@@ -172,10 +172,40 @@ def validate(record: dict, where: str) -> None:
     else:
         from benchmark.metrics import METRICS
 
-    for k in METRICS:
-        m = record["metrics"].get(k)
+    _check_metrics(record["metrics"], METRICS, f"{where}: metrics")
+    if kind == "conformity":
+        hard = record["hard"]
+        if not isinstance(hard, dict):
+            raise ResultsError(f"{where}: hard must be an object, got {_kind(hard)}")
+        _check_metrics(hard.get("metrics"), METRICS, f"{where}: hard.metrics")
+    for name in ("per_class", *REQUIRED_BY_KIND[kind][:1]):
+        if not isinstance(record[name], dict):
+            raise ResultsError(f"{where}: {name} must be an object, got {_kind(record[name])}")
+
+
+def _kind(v: object) -> str:
+    return "null" if v is None else type(v).__name__
+
+
+def _number(v: object) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool)
+
+
+def _check_metrics(metrics: object, names, where: str) -> None:
+    """Every headline metric an object ``{value: number|null, ci95: [lo, hi]|null}``."""
+    if not isinstance(metrics, dict):
+        raise ResultsError(f"{where} must be an object, got {_kind(metrics)}")
+    for k in names:
+        m = metrics.get(k)
         if not isinstance(m, dict) or "value" not in m or "ci95" not in m:
-            raise ResultsError(f"{where}: metrics.{k} must be an object with value and ci95")
+            raise ResultsError(f"{where}.{k} must be an object with value and ci95")
+        v, ci = m["value"], m["ci95"]
+        if v is not None and not _number(v):
+            raise ResultsError(f"{where}.{k}.value must be a number or null, got {v!r}")
+        if ci is not None and not (
+            isinstance(ci, list) and len(ci) == 2 and all(_number(c) for c in ci)
+        ):
+            raise ResultsError(f"{where}.{k}.ci95 must be [low, high] or null, got {ci!r}")
 
 
 def load_results(results_dir: str | Path = DEFAULT_RESULTS) -> list[dict]:

@@ -9,14 +9,14 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
+import re
 import urllib.error
 import urllib.request
 from importlib import resources
 from pathlib import Path
 
 from builder.errors import AssetError
-from builder.store import sha256_file
+from builder.store import atomic_path, sha256_file
 
 ENV_VAR = "ASSEMBLY2D_ASSETS"
 UPSTREAM_COMMIT = "ed4a905e7beb1daf3af7717d979e0ba93421077a"
@@ -62,11 +62,30 @@ def resolve(assets: str | Path | None = None, required: bool = True) -> Path | N
     return None
 
 
+#: What a furniture id may look like: letters, digits, ``_``, ``-`` and ``.``, starting
+#: with a letter or digit (no ``/``, no ``..``, not absolute: ids name files in one folder).
+ID_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,127}")
+
+
+def check_id(furniture_id: str) -> str:
+    """``furniture_id`` if it matches :data:`ID_RE`, else a one-line :class:`AssetError`."""
+    if not isinstance(furniture_id, str) or not ID_RE.fullmatch(furniture_id):
+        raise AssetError(
+            f"furniture id {furniture_id!r}: expected letters, digits, '_', '-' or '.' "
+            "(a name in the assets folder, not a path)"
+        )
+    return furniture_id
+
+
 def xml_path(furniture_id: str, assets: str | Path | None = None) -> Path:
+    """``<assets>/<furniture_id>.xml``; the id is checked and the file must lie in the folder."""
     from builder.errors import UnknownNameError
 
+    check_id(furniture_id)
     root = resolve(assets)
     p = root / f"{furniture_id}.xml"
+    if p.is_file() and not p.resolve().is_relative_to(root.resolve()):
+        raise AssetError(f"furniture id {furniture_id!r}: {p} leads outside the assets folder")
     if not p.is_file():
         raise UnknownNameError("furniture", furniture_id, [x.stem for x in root.glob("*.xml")])
     return p
@@ -100,18 +119,17 @@ def fetch(
             continue
         target.parent.mkdir(parents=True, exist_ok=True)
         url = f"{base_url.rstrip('/')}/{rel}"
-        fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=".fetch-", suffix=".tmp")
         try:
-            with os.fdopen(fd, "wb") as out, urllib.request.urlopen(url, timeout=60) as resp:
-                while chunk := resp.read(1 << 20):
-                    out.write(chunk)
-            got = sha256_file(Path(tmp))
-            if got != sha:
-                raise AssetError(f"{url}: checksum mismatch (expected sha256 {sha}, got {got})")
-            os.replace(tmp, target)
+            # the shared atomic helper: temp file, checked, renamed, mode as open() gives
+            with atomic_path(target) as tmp:
+                with open(tmp, "wb") as out, urllib.request.urlopen(url, timeout=60) as resp:
+                    while chunk := resp.read(1 << 20):
+                        out.write(chunk)
+                got = sha256_file(tmp)
+                if got != sha:
+                    raise AssetError(
+                        f"{url}: checksum mismatch (expected sha256 {sha}, got {got})"
+                    )
         except (urllib.error.URLError, OSError) as exc:
             raise AssetError(f"{url}: download failed ({exc})") from None
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
     return dest

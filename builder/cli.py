@@ -11,6 +11,7 @@ import argparse
 import json
 import sys
 
+from builder import cliargs
 from builder.errors import run_cli
 
 
@@ -39,6 +40,8 @@ def _cmd_assets(args) -> int:
     from builder import assets
 
     if args.action == "fetch":
+        if args.dest:
+            cliargs.writable_dir(args.dest, "--dest")
         dest = assets.fetch(args.url, args.dest, furniture=args.furniture or None)
         print(f"assets ready in {dest}")
     else:
@@ -113,6 +116,7 @@ def _cmd_render(args) -> int:
     from builder import render
 
     render.check_size(args.size)
+    cliargs.writable_file(args.out)
     f = load_furniture(args.furniture, args.assets)
     poses = _find_state(f, args.state).pose_map() if args.state else None
     img = render.render_furniture(f, args.azimuth, poses, size=args.size)
@@ -144,6 +148,7 @@ def _cmd_sheet(args) -> int:
     from builder import render
 
     render.check_size(args.size)
+    cliargs.writable_file(args.out)
     if args.cls:
         from builder import procedural
 
@@ -277,7 +282,11 @@ def _add_view_commands(sub) -> None:
     p = sub.add_parser("render", help="draw one manual-like view as PNG")
     p.add_argument("furniture", metavar="FURNITURE_ID")
     p.add_argument(
-        "--azimuth", type=float, required=True, metavar="DEG", help="degrees from +x towards +y"
+        "--azimuth",
+        type=cliargs.finite_float,
+        required=True,
+        metavar="DEG",
+        help="degrees from +x towards +y (finite)",
     )
     p.add_argument(
         "--state",
@@ -285,7 +294,7 @@ def _add_view_commands(sub) -> None:
         default=None,
         help="an enumerated state (default: the complete furniture)",
     )
-    p.add_argument("--size", type=int, default=256, metavar="PX")
+    p.add_argument("--size", type=cliargs.IMAGE_PX, default=256, metavar="PX", help="16 to 8192")
     p.add_argument("--out", required=True, metavar="FILE.png")
     _add_assets(p)
     p.set_defaults(func=_cmd_render)
@@ -298,13 +307,13 @@ def _add_view_commands(sub) -> None:
         default=None,
         help="instead: a sheet of generated furniture of a class",
     )
-    p.add_argument("-n", type=int, default=24, help="with --class: how many")
-    p.add_argument("--seed", type=int, default=0, help="with --class: generator seed")
+    p.add_argument("-n", type=cliargs.COUNT, default=24, help="with --class: how many")
+    p.add_argument("--seed", type=cliargs.SEED, default=0, help="with --class: generator seed")
     p.add_argument("--out", required=True, metavar="FILE.png")
-    p.add_argument("--size", type=int, default=256, metavar="PX", help="tile size")
+    p.add_argument("--size", type=cliargs.IMAGE_PX, default=256, metavar="PX", help="tile size")
     p.add_argument(
         "--azimuths",
-        type=int,
+        type=cliargs.int_range(-3600, 3600),
         nargs="+",
         default=[30, 75, 120, 165, 210, 255, 300, 345],
         metavar="DEG",
@@ -315,8 +324,10 @@ def _add_view_commands(sub) -> None:
 
     p = sub.add_parser("bench", help="render throughput of the version-1 furniture on one core")
     p.add_argument("--json", action="store_true", help="last output line: one JSON object")
-    p.add_argument("--views", type=int, default=72, help="azimuths per furniture")
-    p.add_argument("--size", type=int, default=256, metavar="PX")
+    p.add_argument(
+        "--views", type=cliargs.int_range(1, 3600), default=72, help="azimuths per furniture"
+    )
+    p.add_argument("--size", type=cliargs.IMAGE_PX, default=256, metavar="PX")
     p.add_argument("--furniture", nargs="*", help="only these furniture ids")
     p.add_argument(
         "--stages",
@@ -325,7 +336,12 @@ def _add_view_commands(sub) -> None:
     )
     p.add_argument("--build-version", default="1", help="version for the build stage")
     p.add_argument("--build-profile", default=None, help="profile for the build stage")
-    p.add_argument("--workers", type=int, default=None, help="workers for the build stage")
+    p.add_argument(
+        "--workers",
+        type=cliargs.workers,
+        default=None,
+        help=f"workers for the build stage (1 to {cliargs.MAX_WORKERS})",
+    )
     _add_assets(p)
     p.set_defaults(func=_cmd_bench)
 
@@ -349,6 +365,7 @@ def _cmd_build(args) -> int:
         if args.limit:
             chosen = chosen[: args.limit]
         cfg = dataclasses.replace(cfg, furniture=tuple(chosen), profile=cfg.profile or "custom")
+    cliargs.writable_dir(args.out)
     root = pipeline.build(
         cfg,
         out=args.out,
@@ -392,6 +409,7 @@ def _cmd_export_usd(args) -> int:
     fid = args.state.rsplit("-", 2)[0]
     f = load_furniture(fid, args.assets)
     state = _find_state(f, args.state)
+    cliargs.writable_file(args.out)
     usd.export_state(f, state, args.out)
     print(f"wrote {args.out}")
     return 0
@@ -401,11 +419,18 @@ def _add_dataset_commands(sub) -> None:
     p = sub.add_parser("build", help="build a dataset version")
     p.add_argument("--version", required=True, help="1 (newest 1.x.y), 1.0 or 1.0.0")
     p.add_argument("--out", default="data", metavar="DIR", help="default: data/")
-    p.add_argument("--workers", type=int, default=None, help="default: all cores")
+    p.add_argument(
+        "--workers",
+        type=cliargs.workers,
+        default=None,
+        help=f"default: all cores; 1 to {cliargs.MAX_WORKERS} (4 per core, 256 at most)",
+    )
     p.add_argument("--executor", choices=["local", "ray"], default="local")
     p.add_argument("--address", default=None, help="Ray cluster address (with --executor ray)")
     p.add_argument("--furniture", nargs="+", metavar="ID", help="only these furniture")
-    p.add_argument("--limit", type=int, default=None, help="only the first N furniture")
+    p.add_argument(
+        "--limit", type=cliargs.COUNT, default=None, help="only the first N furniture (N >= 1)"
+    )
     p.add_argument("--profile", default=None, help="a small build, e.g. smoke")
     p.add_argument("--keep-going", action="store_true", help="build the rest if one fails")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -424,7 +449,7 @@ def _add_dataset_commands(sub) -> None:
 
 
 def parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="python -m builder", description=__doc__.splitlines()[0])
+    ap = cliargs.OneLineParser(prog="python -m builder", description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("assets", help="fetch or locate the IKEA furniture assets")
@@ -443,8 +468,10 @@ def parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("procedural", help="list procedural furniture; contact sheets per class")
     p.add_argument("--class", dest="cls", default="all", help="table, chair, ... or all (default)")
-    p.add_argument("-n", type=int, default=24, help="furniture per class (default 24)")
-    p.add_argument("--seed", type=int, default=0, help="generator seed (default 0)")
+    p.add_argument(
+        "-n", type=cliargs.int_range(1, 10_000), default=24, help="furniture per class (default 24)"
+    )
+    p.add_argument("--seed", type=cliargs.SEED, default=0, help="generator seed (default 0)")
     p.add_argument("--sheet", metavar="DIR", help="write DIR/<class>.png contact sheets")
     p.add_argument("--json", action="store_true", help="one JSON list")
     p.set_defaults(func=_cmd_procedural)

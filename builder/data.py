@@ -29,6 +29,15 @@ def _root(root: str | Path) -> Path:
     return root
 
 
+def _check_split(split: str | None, optional: bool) -> None:
+    if split is None and optional:
+        return
+    if split not in schema.SPLITS:
+        from builder.errors import UnknownNameError
+
+        raise UnknownNameError("split", str(split), schema.SPLITS)
+
+
 class _Clouds:
     """Point clouds by state id, each shard read once (lazily)."""
 
@@ -63,6 +72,7 @@ class StatesDataset(Dataset):
     """
 
     def __init__(self, root: str | Path, split: str | None = None):
+        _check_split(split, optional=True)
         self.root = _root(root)
         states = pd.read_parquet(self.root / "tables" / "states.parquet")
         self.states = states if split is None else states[states.split == split]
@@ -102,6 +112,7 @@ class PairsDataset(Dataset):
         import cv2
 
         self._cv2 = cv2
+        _check_split(split, optional=False)
         self.root = _root(root)
         pairs = pd.read_parquet(self.root / "tables" / "pairs.parquet")
         pairs = pairs[pairs.split == split]

@@ -519,23 +519,10 @@ def encode_png(image: np.ndarray) -> bytes:
 
 
 def write_png(path, image: np.ndarray) -> None:
-    """Write :func:`encode_png` bytes atomically (temp file + ``os.replace``)."""
-    import os
-    import tempfile
-    from pathlib import Path
+    """Write :func:`encode_png` bytes atomically, with a plain ``open()``'s mode (0666 - umask)."""
+    from builder.store import atomic_write_bytes
 
-    path = Path(path)
-    data = encode_png(image)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    atomic_write_bytes(path, encode_png(image))
 
 
 def contact_sheet(

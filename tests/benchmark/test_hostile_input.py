@@ -11,8 +11,6 @@ from benchmark.cli import main
 from benchmark.predictions import PredictionsError, read_predictions
 from builder.errors import Assembly2DError
 
-XFAIL = pytest.mark.xfail(strict=True, reason="issue 16 item 6: not refused in one line yet")
-
 
 @pytest.fixture(scope="module")
 def one_result(synthetic_root, tmp_path_factory):
@@ -20,8 +18,7 @@ def one_result(synthetic_root, tmp_path_factory):
     assert main(["evaluate", "--data", str(synthetic_root), "--baselines", "constant",
                  "--seeds", "0", "--budget", "smoke", "--device", "cpu",
                  "--results", str(out)]) == 0
-    (path,) = out.glob("*.json")
-    return path
+    return sorted(out.glob("*__constant__seed0.json"))[0]
 
 
 def _one_line_exit_2(argv, capsys) -> str:
@@ -35,7 +32,6 @@ def _one_line_exit_2(argv, capsys) -> str:
     return err[0]
 
 
-@XFAIL
 @pytest.mark.parametrize(
     "edit",
     [
@@ -57,7 +53,6 @@ def test_leaderboard_refuses_malformed_metrics(one_result, tmp_path, capsys, edi
     assert one_result.name in line
 
 
-@XFAIL
 def test_parquet_predictions_are_an_unknown_format(tmp_path):
     import pyarrow as pa
     import pyarrow.parquet as pq
@@ -72,14 +67,12 @@ def test_parquet_predictions_are_an_unknown_format(tmp_path):
         read_predictions(tmp_path / "preds.csv")
 
 
-@XFAIL
 def test_csv_with_a_byte_order_mark_is_read(tmp_path):
     path = tmp_path / "preds.csv"
     path.write_bytes("pair_id,score\r\np1,0.25\r\n".encode("utf-8-sig"))
     assert read_predictions(path) == [(2, "p1", "0.25")]
 
 
-@XFAIL
 def test_unknown_split_names_the_valid_ones(tmp_path):
     from builder.data import PairsDataset, StatesDataset
 

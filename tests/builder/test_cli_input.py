@@ -13,8 +13,6 @@ import pytest
 
 from builder.cli import main
 
-XFAIL = pytest.mark.xfail(strict=True, reason="issue 16 item 6: not refused in one line yet")
-
 
 def _run(argv, capsys) -> tuple[int, list[str]]:
     try:
@@ -41,21 +39,18 @@ def _not_a_dir(tmp_path):
     return blocker / "sub"
 
 
-@XFAIL
 def test_render_into_unwritable_out(tmp_path, capsys):
     out = _not_a_dir(tmp_path) / "x.png"
     _refused(["render", "table_proc_0000", "--azimuth", "30", "--out", str(out)], capsys,
              "blocker")
 
 
-@XFAIL
 def test_build_into_unwritable_out(tmp_path, capsys):
     out = _not_a_dir(tmp_path)
     _refused(["build", "--version", "2", "--profile", "smoke", "--limit", "1", "--quiet",
               "--out", str(out)], capsys, "blocker")
 
 
-@XFAIL
 @pytest.mark.parametrize("azimuth", ["inf", "-inf", "nan"])
 def test_render_refuses_non_finite_azimuth(tmp_path, capsys, azimuth):
     out = tmp_path / "x.png"
@@ -64,7 +59,6 @@ def test_render_refuses_non_finite_azimuth(tmp_path, capsys, azimuth):
     assert not out.exists()
 
 
-@XFAIL
 @pytest.mark.parametrize(
     "argv, flag",
     [
@@ -87,7 +81,6 @@ def test_numeric_arguments_are_range_checked(tmp_path, capsys, argv, flag):
     _refused(argv + [] if "--out" in argv else argv, capsys, flag)
 
 
-@XFAIL
 @pytest.mark.parametrize("fid", ["../x", "/etc/passwd", "a/b", "..", ".hidden"])
 def test_furniture_id_outside_the_assets_is_refused(tmp_path, capsys, fid):
     assets = tmp_path / "assets"
@@ -98,7 +91,6 @@ def test_furniture_id_outside_the_assets_is_refused(tmp_path, capsys, fid):
     assert "x.xml" not in line
 
 
-@XFAIL
 def test_render_png_has_normal_permissions(tmp_path, capsys):
     out = tmp_path / "x.png"
     old = os.umask(0o022)
