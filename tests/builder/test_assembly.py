@@ -120,3 +120,49 @@ def test_assembly_order_reproduces_complete(table):
     assert order[-1].id == e.complete.id
     ids = {s.id for s in e.states}
     assert all(s.id in ids for s in order)
+
+
+# ------------------------------------------- bounded enumeration (issue 16 item 7)
+BOUNDED = pytest.mark.xfail(strict=True, reason="issue 16 item 7: no total / seconds budget yet")
+
+
+@BOUNDED
+def test_total_option_budget_stops_early_records_it_and_keeps_the_positive():
+    f = make_table()
+    full = assembly.enumerate_states(f, EnumerationConfig(cap=10_000))
+    assert "bounded_by" not in full.counts  # unbounded records keep their old keys
+    small = assembly.enumerate_states(f, EnumerationConfig(cap=10_000, option_budget_total=12))
+    assert small.effort["options"] <= 12
+    assert small.exhaustive is False and small.counts["exhaustive"] is False
+    assert small.counts["bounded_by"] == ["options_total"]
+    assert small.complete.n_placed == f.n_parts  # finished along correct attaches
+    assert len(small.states) < len(full.states)
+    # deterministic: the options bound gives the same states every time
+    again = assembly.enumerate_states(f, EnumerationConfig(cap=10_000, option_budget_total=12))
+    assert [s.id for s in again.states] == [s.id for s in small.states]
+
+
+@BOUNDED
+def test_seconds_budget_is_a_recorded_safety_net():
+    f = make_table()
+    e = assembly.enumerate_states(f, EnumerationConfig(seconds_budget=0.0))
+    assert e.counts["bounded_by"] == ["seconds_total"] and e.exhaustive is False
+    assert e.complete.n_placed == f.n_parts
+
+
+@BOUNDED
+def test_late_budget_fields_are_recorded_only_when_set():
+    d = EnumerationConfig().to_dict()
+    assert "option_budget_total" not in d and "seconds_budget" not in d
+    assert EnumerationConfig(option_budget_total=5).to_dict()["option_budget_total"] == 5
+
+
+@BOUNDED
+def test_pegboard_of_any_part_count():
+    from builder import synthetic
+
+    f = synthetic.pegboard(20)
+    f.validate()
+    assert f.n_parts == 20 and len(f.groups) == 3  # board, square pegs, round pegs
+    e = assembly.enumerate_states(f, EnumerationConfig(option_budget_total=2000))
+    assert e.complete.n_placed == 20 and e.counts["bounded_by"] == ["options_total"]
