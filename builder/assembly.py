@@ -7,7 +7,9 @@ part B to a placed part A through sites ``s_a`` (on A) and ``s_b`` (on B) at ang
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -107,6 +109,33 @@ class EnumerationConfig:
     """Knobs of the enumeration; a dataset version freezes one of these.
 
     Tolerances are fractions of the furniture's assembled bounding-box diagonal.
+
+    Bounds. Time and memory per furniture are bounded by counts of attach options
+    tried, which are deterministic (the same furniture and config give the same
+    states on any machine, loaded or not), and only as a safety net by seconds:
+
+    - ``option_budget``, per layer (states with the same number of parts placed):
+      checked before each state is expanded, so a layer may overrun it by one
+      state's options (kept so for version 1.0.0's bytes);
+    - ``option_budget_total``, over all layers: checked at every attach option, each
+      layer getting at most its fair share of what is left (``left // layers to
+      go``), so a furniture of hundreds of parts still reaches its deep layers.
+      Memory follows (one option makes at most one state);
+    - ``seconds_budget_layer`` and ``seconds_budget``: wall-clock limits per layer
+      and in total, far above what any furniture of versions 1 and 2 needs. A
+      wall-clock bound makes the result depend on the machine's speed, so it is
+      never the primary bound; tripping one is recorded in the counts
+      (``bounded_by``) so that a build can be seen to be machine-dependent.
+
+    A search that a budget stopped records ``exhaustive: false`` (as expand caps
+    do) and ``bounded_by`` naming the budgets; if it stopped short of the complete
+    assembly, the correct assembly is finished one correct attach at a time, so the
+    furniture keeps its positive.
+
+    The budgets other than ``option_budget`` came after version 1.0.0: at their
+    defaults they stop no furniture of versions 1 and 2 (same MANIFEST), and
+    :meth:`to_dict` leaves them out while at their defaults, so those versions'
+    recorded configs and fingerprints keep their bytes.
     """
 
     cap: int = 1000  # negatives kept per furniture
@@ -118,6 +147,21 @@ class EnumerationConfig:
     same_tol: float = 0.01  # max surface deviation for two placements to be one
     penetration_tol: float = 0.01  # depth beyond which a point is inside another part
     penetration_frac: float = 0.02  # share of a part's samples allowed that deep
+    option_budget_total: int = 500_000  # attach options in all layers (fair share per layer)
+    seconds_budget_layer: float = 300.0  # safety net per layer, recorded when it trips
+    seconds_budget: float = 900.0  # safety net per furniture, recorded when it trips
+
+    def to_dict(self) -> dict:
+        """The fields, leaving out :data:`LATE_FIELDS` that are at their defaults."""
+        d = dataclasses.asdict(self)
+        for name in LATE_FIELDS:
+            if d[name] == EnumerationConfig.__dataclass_fields__[name].default:
+                del d[name]
+        return d
+
+
+#: Fields added after version 1.0.0, recorded only when changed from their defaults.
+LATE_FIELDS = ("option_budget_total", "seconds_budget_layer", "seconds_budget")
 
 
 @dataclass
@@ -134,6 +178,8 @@ class Enumeration:
     counts: dict
     exhaustive: bool
     residuals: list[dict]
+    #: options tried (in all, per layer), seconds, budgets that stopped the search
+    effort: dict = field(default_factory=dict)
 
     @property
     def complete(self) -> AssemblyState:
@@ -182,6 +228,13 @@ class _Space:
         self._pose_ids: dict = {}
         self._options: dict = {}
         self._attach: dict = {}
+        self._partners: dict[int, list[int]] = {}
+        self._snap: dict = {}
+        self._spheres: dict = {}
+        self._local_ball = []
+        for p in f.parts:
+            lo, hi = p.vertices.min(axis=0), p.vertices.max(axis=0)
+            self._local_ball.append(((lo + hi) / 2.0, float(np.linalg.norm(hi - lo)) / 2.0))
         self.conn = {p.index: [] for p in f.parts}
         self.faces = {p.index: [] for p in f.parts}
         for si, s in enumerate(f.sites):
@@ -191,6 +244,8 @@ class _Space:
                 self.faces[s.part].append(si)
         self.roles = [f.role_of(p.index) for p in f.parts]
         self.residuals = []
+        self._frames: np.ndarray | None = None  # (n_sites, 4, 4), for _plausible
+        self._rz: dict[float, np.ndarray] = {}
         self.site_targets = self._site_targets()
         # weld pairs without a mating connector pair still connect, at the XML's relative pose
         self.weld_only: dict[tuple[int, int], np.ndarray] = {}
@@ -270,6 +325,26 @@ class _Space:
         return pid < len(self.slot_owner[g])
 
     # --------------------------------------------------------------- physics
+    def sphere(self, part: int, g: int, pid: int) -> np.ndarray:
+        """``(4,)``: world centre and radius of a ball holding the part at a placement.
+
+        The ball holds the part's vertex box, so all its probe points: parts whose
+        balls are apart cannot interpenetrate, and :meth:`collides` need not look.
+        """
+        key = (part, g, pid)
+        hit = self._spheres.get(key)
+        if hit is None:
+            c, r = self._local_ball[part]
+            pose = self.part_pose(part, g, pid)
+            hit = self._spheres[key] = np.append(pose[:3, :3] @ c + pose[:3, 3], r)
+        return hit
+
+    def near(self, balls: np.ndarray, part: int, g: int, pid: int) -> np.ndarray:
+        """Mask of ``balls`` (``(k, 4)`` from :meth:`sphere`) that may touch the part there."""
+        own = self.sphere(part, g, pid)
+        gap = np.linalg.norm(balls[:, :3] - own[:3], axis=1) - balls[:, 3] - own[3]
+        return gap <= 1e-9
+
     def collides(self, a: int, ga: int, pa: int, b: int, gb: int, pb: int) -> bool:
         key = (ga, pa, gb, pb) if (ga, pa) <= (gb, pb) else (gb, pb, ga, pa)
         hit = self._collide.get(key)
@@ -312,20 +387,23 @@ class _Space:
         out: dict[tuple[int, int], list[tuple[int, float]]] = {}
         for i, j in f.welds:
             for a, b in ((i, j), (j, i)):
+                cands = [
+                    (sa, sb, ang)
+                    for sa in self.conn[a]
+                    for sb in self.conn[b]
+                    if f.sites[sa].mates(f.sites[sb])
+                    for ang in self.angles(sa, sb)
+                ]
                 best = None
-                for sa in self.conn[a]:
-                    for sb in self.conn[b]:
-                        if not f.sites[sa].mates(f.sites[sb]):
-                            continue
-                        for ang in self.angles(sa, sb):
-                            pose_b = f.parts[a].target @ self.attach_rel(sa, sb, ang)
-                            rel = geometry.invert(f.parts[b].target) @ pose_b
-                            # point correspondences (not surface distance): a symmetric
-                            # part turned onto itself must not win over the intended pair
-                            pts = geometry.transform_points(rel, self.samples[b])
-                            dev = float(np.linalg.norm(pts - self.samples[b], axis=1).mean())
-                            if best is None or dev < best[0] - 1e-12:
-                                best = (dev, sa, sb, ang)
+                for sa, sb, ang in self._plausible(a, b, cands):
+                    pose_b = f.parts[a].target @ self.attach_rel(sa, sb, ang)
+                    rel = geometry.invert(f.parts[b].target) @ pose_b
+                    # point correspondences (not surface distance): a symmetric
+                    # part turned onto itself must not win over the intended pair
+                    pts = geometry.transform_points(rel, self.samples[b])
+                    dev = float(np.linalg.norm(pts - self.samples[b], axis=1).mean())
+                    if best is None or dev < best[0] - 1e-12:
+                        best = (dev, sa, sb, ang)
                 if best is None:
                     continue
                 dev, sa, sb, ang = best
@@ -344,6 +422,45 @@ class _Space:
                     )
         return out
 
+    def _plausible(self, a: int, b: int, cands: list[tuple]) -> list[tuple]:
+        """The candidates (same order) that may be the closest connection of ``b`` onto ``a``.
+
+        A hub part with k connectors has k candidates per weld, so trying all of them
+        is quadratic in the part count. The mean point distance is at least the
+        distance its sample centroid moves (triangle inequality), so candidates whose
+        centroid moves more than the exact distance of the most promising one (plus a
+        1e-9 m margin, far above the 1e-12 tie rule) cannot win; the survivors go
+        through the exact test in their original order, which keeps every result.
+        """
+        if len(cands) <= 16:
+            return cands
+        f = self.f
+        if self._frames is None:  # every site frame and its inverse, once
+            self._frames = np.stack([s.frame for s in f.sites])
+            inv = np.zeros_like(self._frames)
+            rt = np.transpose(self._frames[:, :3, :3], (0, 2, 1))
+            inv[:, :3, :3] = rt
+            inv[:, :3, 3] = -(rt @ self._frames[:, :3, 3, None])[:, :, 0]
+            inv[:, 3, 3] = 1.0
+            self._inv_frames = inv
+        c = self.samples[b].mean(axis=0)
+        sa_i, sb_i, angs = (np.array(x) for x in zip(*cands, strict=True))
+        for ang in set(angs.tolist()) - set(self._rz):
+            self._rz[ang] = geometry.rot_z(ang)
+        fa, fb = self._frames[sa_i], self._inv_frames[sb_i]
+        rz = np.stack([self._rz[ang] for ang in angs.tolist()])
+        base = geometry.invert(f.parts[b].target) @ f.parts[a].target
+        rel = base @ fa @ rz @ fb  # (k, 4, 4)
+        lower = np.linalg.norm(rel[:, :3, :3] @ c + rel[:, :3, 3] - c, axis=1)
+        k0 = int(np.argmin(lower))
+        sa, sb, ang = cands[k0]
+        pose = geometry.invert(f.parts[b].target) @ (
+            f.parts[a].target @ self.attach_rel(sa, sb, ang)
+        )
+        pts = geometry.transform_points(pose, self.samples[b])
+        bound = float(np.linalg.norm(pts - self.samples[b], axis=1).mean())
+        return [cand for cand, lb in zip(cands, lower, strict=True) if lb <= bound + 1e-9]
+
     # --------------------------------------------------------------- options
     def angles(self, sa: int, sb: int) -> tuple[float, ...]:
         listed = self.f.sites[sa].angles or ()
@@ -356,6 +473,15 @@ class _Space:
         fa = self.f.sites[sa].frame @ _FLIP if flip_a else self.f.sites[sa].frame
         fb = self.f.sites[sb].frame @ _FLIP if flip_b else self.f.sites[sb].frame
         return fa @ geometry.rot_z(angle) @ geometry.invert(fb)
+
+    def partners(self, a: int) -> list[int]:
+        """Parts ``b`` (ascending) with at least one attach option onto ``a``."""
+        hit = self._partners.get(a)
+        if hit is None:
+            hit = self._partners[a] = [
+                b for b in range(self.f.n_parts) if b != a and self.option_list(a, b)
+            ]
+        return hit
 
     def option_list(self, a: int, b: int) -> list[tuple]:
         hit = self._options.get((a, b))
@@ -413,16 +539,23 @@ class _Space:
         pid = None
         # correct connector at its slot: snap within that connection's own residual
         if self.is_slot(ga, pa) and self.slot_owner[ga][pa] == a and not (flip_a or flip_b):
-            for slot_part, residual in self.site_targets.get((a, sa), ()):
-                if self.group_of[slot_part] != gb:
-                    continue
-                k = self.own_slot[slot_part]
-                rel = geometry.invert(self.placements[gb][k]) @ rep_pose
-                rep = self.rep_of[gb]
-                pts = geometry.transform_points(rel, self.samples[rep])
-                if self.queries[rep].distance(pts).mean() <= residual + self.same_tol:
-                    pid = k
-                    break
+            # interchangeable parts reach the same pose through the same site: look once
+            grid = np.round(rep_pose[:3] / (1e-6 * self.size)).astype(np.int64)
+            qkey = (a, sa, gb, grid.tobytes())
+            if qkey in self._snap:
+                pid = self._snap[qkey]
+            else:
+                for slot_part, residual in self.site_targets.get((a, sa), ()):
+                    if self.group_of[slot_part] != gb:
+                        continue
+                    k = self.own_slot[slot_part]
+                    rel = geometry.invert(self.placements[gb][k]) @ rep_pose
+                    rep = self.rep_of[gb]
+                    pts = geometry.transform_points(rel, self.samples[rep])
+                    if self.queries[rep].distance(pts).mean() <= residual + self.same_tol:
+                        pid = k
+                        break
+                self._snap[qkey] = pid
         if pid is None:
             pid = self.placement_id(gb, rep_pose)
         slot = self.is_slot(gb, pid)
@@ -445,7 +578,8 @@ def enumerate_states(
     end). Results that interpenetrate are rejected; equal geometry is one state
     (interchangeable parts and part self-symmetry included). Layers beyond
     ``expand_cap`` states are expanded from a deterministic stratified sample,
-    which makes ``exhaustive`` false.
+    which makes ``exhaustive`` false; so does any budget of
+    :class:`EnumerationConfig` that stops a layer early (see there for the bounds).
     """
     cfg = config or EnumerationConfig()
     sp = _Space(f, cfg)
@@ -459,9 +593,18 @@ def enumerate_states(
     layer = [start]
     exhaustive = True
     rejected: set[tuple] = set()
+    t_start = time.monotonic()
+    used = 0  # attach options tried in all layers
+    per_layer: list[int] = []
+    bounded_by: set[str] = set()
+    frontier = start  # a correct state of the deepest layer reached
     for depth in range(1, n):
         nxt: dict[tuple, _Node] = {}
         tried = 0
+        # this layer's fair share of what is left of the total budget
+        share = (cfg.option_budget_total - used) // (n - depth)
+        t_layer = time.monotonic()
+        stop = ""
         for node in layer:
             if tried >= cfg.option_budget:
                 exhaustive = False
@@ -470,12 +613,23 @@ def enumerate_states(
             n_wrong = node.n_wrong(sp)
             occupied = {node.assign[c] for c in placed}
             node_key = node.key()
+            balls = np.stack([sp.sphere(c, *node.assign[c]) for c in placed])
             for a in placed:
                 ga, pa = node.assign[a]
-                for b in range(n):
+                for b in sp.partners(a):
                     if node.assign[b] is not None:
                         continue
                     opts = sp.option_list(a, b)
+                    now = time.monotonic()
+                    if now - t_start > cfg.seconds_budget:
+                        stop = "seconds_total"
+                    elif now - t_layer > cfg.seconds_budget_layer:
+                        stop = "seconds_layer"
+                    elif tried + len(opts) > share:
+                        stop = "options_total"
+                        opts = opts[: max(0, share - tried)]
+                    if stop.startswith("seconds"):
+                        break
                     tried += len(opts)
                     for opt in opts:
                         part, pid, slot, family = sp.place(a, ga, pa, b, opt)
@@ -489,21 +643,46 @@ def enumerate_states(
                         k = tuple(sorted((*node_key, (gb, pid))))
                         if k in found or k in nxt or k in rejected:
                             continue  # geometry alone decides both, so one look is enough
-                        if any(sp.collides(c, *node.assign[c], part, gb, pid) for c in placed):
+                        # only parts whose balls touch can collide (the same answer, faster)
+                        near = sp.near(balls, part, gb, pid)
+                        if any(
+                            sp.collides(c, *node.assign[c], part, gb, pid)
+                            for c, m in zip(placed, near, strict=True)
+                            if m
+                        ):
                             rejected.add(k)
                             continue
                         step = Attach(a, opt[0], part, opt[1], float(opt[2]), family)
-                        nxt[k] = node.with_part(part, gb, pid, family, step)
+                        nxt[k] = node.with_part(part, gb, pid, family, step, slot)
+                    if stop:
+                        break
+                if stop:
+                    break
+            if stop:
+                break
+        used += tried
+        per_layer.append(tried)
+        if stop:
+            exhaustive = False
+            bounded_by.add(stop)
         found.update(nxt)
         # correct states first, so the option budget never starves the way to completion
         layer = [v for v in nxt.values() if not v.n_wrong(sp)]
         n_correct = len(layer)
+        if layer:
+            frontier = layer[0]
         layer += [v for v in nxt.values() if v.n_wrong(sp)]
         if n_correct > cfg.expand_cap_correct or len(layer) - n_correct > cfg.expand_cap:
             exhaustive = False
             layer = _stratified(
                 layer, cfg.expand_cap, sp, geometry.rng_for(cfg.seed, f.id, "expand", depth)
             )
+        if stop == "seconds_total" or not layer:
+            break
+    if bounded_by and not any(len(k) == n for k in found):
+        # a budget stopped the search short of the complete assembly: finish it
+        for node in _finish(sp, frontier):
+            found.setdefault(node.key(), node)
     # summaries first; full states (poses, keys) only for what is kept
     summaries = [node.summary(sp) for node in found.values()]
     complete = [s for s in summaries if s.kind == COMPLETE]
@@ -522,7 +701,57 @@ def enumerate_states(
     counts.update(_count(final))
     counts["total_after_cap"] = len(final)
     counts["exhaustive"] = exhaustive
-    return Enumeration(f.id, final, counts, exhaustive, sp.residuals)
+    if bounded_by:  # only then: records of searches no new budget stopped keep their bytes
+        counts["bounded_by"] = sorted(bounded_by)
+    effort = {
+        "options": used,
+        "options_per_layer": per_layer,
+        "seconds": round(time.monotonic() - t_start, 3),
+        "bounded_by": sorted(bounded_by),
+    }
+    return Enumeration(f.id, final, counts, exhaustive, sp.residuals, effort)
+
+
+def _finish(sp: _Space, node: _Node) -> list[_Node]:
+    """Correct states from ``node`` to the complete assembly, one correct attach each.
+
+    The first attach (in the enumeration's own order) that puts a part at a free slot
+    of its group without collision is taken; ``[]`` if none leads on.
+    """
+    out = []
+    n = len(node.assign)
+    while len(node.placed()) < n:
+        placed = node.placed()
+        occupied = {node.assign[c] for c in placed}
+        step = None
+        for a in placed:
+            ga, pa = node.assign[a]
+            for b in sp.partners(a):
+                if node.assign[b] is not None:
+                    continue
+                for opt in sp.option_list(a, b):
+                    part, pid, slot, family = sp.place(a, ga, pa, b, opt)
+                    if not slot:
+                        continue
+                    if node.assign[part] is not None:
+                        part = b
+                    gb = int(sp.group_of[part])
+                    if (gb, pid) in occupied or any(
+                        sp.collides(c, *node.assign[c], part, gb, pid) for c in placed
+                    ):
+                        continue
+                    attach = Attach(a, opt[0], part, opt[1], float(opt[2]), family)
+                    step = (part, gb, pid, family, attach)
+                    break
+                if step:
+                    break
+            if step:
+                break
+        if step is None:
+            return []
+        node = node.with_part(*step)
+        out.append(node)
+    return out
 
 
 def _key(furniture_id: str, entries) -> str:
@@ -566,18 +795,29 @@ class _Node:
     family: tuple  # per part: family of the attach that placed it
     steps: tuple
 
-    def with_part(self, part, g, pid, family, step):
+    def with_part(self, part, g, pid, family, step, slot: bool | None = None):
         assign = list(self.assign)
         assign[part] = (int(g), int(pid))
         fam = list(self.family)
         fam[part] = family
-        return _Node(tuple(assign), tuple(fam), self.steps + ((step,) if step else ()))
+        node = _Node(tuple(assign), tuple(fam), self.steps + ((step,) if step else ()))
+        parent = self.__dict__.get("_wrong")
+        if slot is not None and parent is not None:  # carry wrong() along: no O(n) rescan
+            object.__setattr__(node, "_wrong", parent if slot else tuple(sorted((*parent, part))))
+        return node
 
     def placed(self) -> list[int]:
         return [i for i, a in enumerate(self.assign) if a is not None]
 
     def wrong(self, sp: _Space) -> list[int]:
-        return [i for i, a in enumerate(self.assign) if a is not None and not sp.is_slot(*a)]
+        # computed once per node (slots never change): layers ask many times
+        hit = self.__dict__.get("_wrong")
+        if hit is None:
+            hit = tuple(
+                i for i, a in enumerate(self.assign) if a is not None and not sp.is_slot(*a)
+            )
+            object.__setattr__(self, "_wrong", hit)
+        return list(hit)
 
     def n_wrong(self, sp: _Space) -> int:
         return len(self.wrong(sp))
@@ -587,7 +827,7 @@ class _Node:
 
     def summary(self, sp: _Space) -> _Summary:
         wrong = self.wrong(sp)
-        n_placed = sum(a is not None for a in self.assign)
+        n_placed = len(self.assign) - self.assign.count(None)
         if wrong:
             kind = MISASSEMBLED
         elif n_placed == len(self.assign):

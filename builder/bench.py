@@ -214,12 +214,74 @@ def bench_build(
     }
 
 
+def _scaling_child(n_parts: int) -> None:
+    """In a fresh process: enumerate one pegboard, print one JSON line of figures."""
+    import json
+    import resource
+
+    from builder import assembly, proximity, synthetic, versions
+
+    del proximity  # imported (open3d) before the baseline, so growth is the search's own
+    cfg = versions.resolve(1).enumeration
+    f = synthetic.pegboard(n_parts)
+    base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    t0 = time.perf_counter()
+    e = assembly.enumerate_states(f, cfg)
+    wall = time.perf_counter() - t0
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    print(json.dumps({
+        "parts": n_parts,
+        "seconds": round(wall, 2),
+        "peak_rss_mb": round(peak / 1024, 1),
+        "growth_mb": round((peak - base) / 1024, 1),
+        "options": e.effort["options"],
+        "found": e.counts["total_before_cap"],
+        "kept": e.counts["total_after_cap"],
+        "exhaustive": e.exhaustive,
+        "bounded_by": e.effort["bounded_by"],
+    }))
+
+
+def bench_scaling(
+    furniture: Sequence = (),
+    parts: Sequence[int] = (20, 50, 100, 200),
+    progress: Callable[[str], None] | None = None,
+) -> dict:
+    """Enumeration time and memory against part count (version-1 config), one core.
+
+    Each size is a :func:`builder.synthetic.pegboard` enumerated in a fresh child
+    process, so its peak resident set is its own (``peak_rss_mb``; ``growth_mb`` is
+    the part above the process's size before enumerating). ``furniture`` is ignored.
+
+    Returns ``scaling_per_parts`` (parts -> seconds, peak_rss_mb, growth_mb,
+    options, found, kept, exhaustive, bounded_by).
+    """
+    import json
+    import subprocess
+    import sys
+
+    root = str(Path(__file__).resolve().parent.parent)
+    env = {**os.environ, "OMP_NUM_THREADS": "1",
+           "PYTHONPATH": os.pathsep.join(filter(None, (root, os.environ.get("PYTHONPATH"))))}
+    per: dict[str, dict] = {}
+    for n in parts:
+        out = subprocess.run(
+            [sys.executable, "-c", f"import builder.bench as b; b._scaling_child({n})"],
+            check=True, capture_output=True, text=True, env=env,
+        )
+        per[str(n)] = json.loads(out.stdout.strip().splitlines()[-1])
+        if progress:
+            progress(f"{n} parts")
+    return {"scaling_per_parts": per}
+
+
 #: Stage name -> function(furniture list, **options) -> figures.
 STAGES: dict[str, Callable[..., dict]] = {
     "render": bench_render,
     "enumerate": bench_enumerate,
     "points": bench_points,
     "build": bench_build,
+    "scaling": bench_scaling,
 }
 
 

@@ -190,16 +190,19 @@ def _cmd_bench(args) -> int:
     cpu = bench.single_core()
     ids = args.furniture or list(bench.V1_FURNITURE)
     console = Console(stderr=args.json)
-    furniture = [
-        load_furniture(i, args.assets) for i in track(ids, description="loading", console=console)
-    ]
     stages = [s.strip() for s in args.stages.split(",") if s.strip()]
     unknown = [s for s in stages if s not in bench.STAGES]
     if unknown:
         from builder.errors import UnknownNameError
 
         raise UnknownNameError("bench stage", unknown[0], bench.STAGES)
+    if set(stages) <= {"scaling", "build"} and not args.furniture:
+        ids = []  # these stages make or build their own furniture
+    furniture = [
+        load_furniture(i, args.assets) for i in track(ids, description="loading", console=console)
+    ]
     options = {
+        "scaling": {"parts": args.parts},
         "render": {"views": args.views, "size": args.size},
         "build": {
             "version": args.build_version,
@@ -232,6 +235,16 @@ def _cmd_bench(args) -> int:
             "",
             style="bold",
         )
+        console.print(table)
+    if "scaling" in stages:
+        table = Table(title="enumeration against part count (synthetic pegboard, v1 config)")
+        for col in ("parts", "seconds", "peak RSS MB", "growth MB", "options", "states found",
+                    "exhaustive", "bounded by"):
+            table.add_column(col, justify="right")
+        for n, row in figures["scaling_per_parts"].items():
+            table.add_row(n, f"{row['seconds']:.2f}", f"{row['peak_rss_mb']:.0f}",
+                          f"{row['growth_mb']:.0f}", str(row["options"]), str(row["found"]),
+                          str(row["exhaustive"]).lower(), ", ".join(row["bounded_by"]) or "-")
         console.print(table)
     for key in (
         "points_ms_median",
@@ -332,7 +345,15 @@ def _add_view_commands(sub) -> None:
     p.add_argument(
         "--stages",
         default="render,enumerate,points",
-        help="comma-separated: render, enumerate, points, build (a whole build, minutes)",
+        help="comma-separated: render, enumerate, points, build (a whole build, minutes), "
+        "scaling (enumeration of 20/50/100/200-part synthetic furniture, minutes)",
+    )
+    p.add_argument(
+        "--parts",
+        type=cliargs.int_range(2, 1000),
+        nargs="+",
+        default=[20, 50, 100, 200],
+        help="part counts for the scaling stage",
     )
     p.add_argument("--build-version", default="1", help="version for the build stage")
     p.add_argument("--build-profile", default=None, help="profile for the build stage")

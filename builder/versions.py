@@ -48,6 +48,10 @@ class VersionConfig:
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
         d["furniture"] = [dataclasses.asdict(f) for f in self.furniture]
+        # budgets added after 1.0.0 appear only where a version sets them
+        d["enumeration"] = self.enumeration.to_dict()
+        if self.enumeration_procedural is not None:
+            d["enumeration_procedural"] = self.enumeration_procedural.to_dict()
         return d
 
     def enumeration_for(self, spec: FurnitureSpec) -> EnumerationConfig:

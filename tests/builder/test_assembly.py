@@ -123,10 +123,8 @@ def test_assembly_order_reproduces_complete(table):
 
 
 # ------------------------------------------- bounded enumeration (issue 16 item 7)
-BOUNDED = pytest.mark.xfail(strict=True, reason="issue 16 item 7: no total / seconds budget yet")
 
 
-@BOUNDED
 def test_total_option_budget_stops_early_records_it_and_keeps_the_positive():
     f = make_table()
     full = assembly.enumerate_states(f, EnumerationConfig(cap=10_000))
@@ -142,7 +140,6 @@ def test_total_option_budget_stops_early_records_it_and_keeps_the_positive():
     assert [s.id for s in again.states] == [s.id for s in small.states]
 
 
-@BOUNDED
 def test_seconds_budget_is_a_recorded_safety_net():
     f = make_table()
     e = assembly.enumerate_states(f, EnumerationConfig(seconds_budget=0.0))
@@ -150,14 +147,12 @@ def test_seconds_budget_is_a_recorded_safety_net():
     assert e.complete.n_placed == f.n_parts
 
 
-@BOUNDED
 def test_late_budget_fields_are_recorded_only_when_set():
     d = EnumerationConfig().to_dict()
     assert "option_budget_total" not in d and "seconds_budget" not in d
     assert EnumerationConfig(option_budget_total=5).to_dict()["option_budget_total"] == 5
 
 
-@BOUNDED
 def test_pegboard_of_any_part_count():
     from builder import synthetic
 
