@@ -48,6 +48,14 @@ class Camera:
     size: int = SIZE
     margin: float = MARGIN
 
+    def __post_init__(self):
+        # a NaN angle draws a blank picture without complaint: refuse it here, for every caller
+        for name in ("azimuth", "elevation", "distance", "margin"):
+            if not math.isfinite(getattr(self, name)):
+                from builder.errors import ConfigError
+
+                raise ConfigError(f"camera {name} must be finite, got {getattr(self, name)!r}")
+
     @functools.cached_property
     def eye(self) -> np.ndarray:
         """``(3,) float64`` camera centre in the normalized furniture frame."""

@@ -398,3 +398,14 @@ def test_cli_state_and_sheet_use_the_enumeration(tmp_path, monkeypatch):
     s = cv2.imread(str(sheet), cv2.IMREAD_UNCHANGED)
     # one row of azimuths and one of the three states, four tiles wide at most
     assert s.shape[1] == 3 * 256 and s.shape[0] > 2 * 256
+
+
+def test_camera_refuses_non_finite_angles():
+    import pytest
+
+    from builder.camera import Camera
+    from builder.errors import ConfigError
+
+    for bad in (float("nan"), float("inf")):
+        with pytest.raises(ConfigError, match="azimuth"):
+            Camera(bad)
