@@ -68,7 +68,8 @@ def print_report(r: dict) -> None:
     con.print(
         f"states: complete {c['complete']}, incomplete {c['incomplete']}, misassembled "
         f"{c['misassembled']} (kept {c['total_after_cap']} of {c['total_before_cap']} found"
-        f"{'' if c['exhaustive'] else ', search bounded'})"
+        f"{'' if c['exhaustive'] else ', search bounded'}"
+        f"{' by ' + ', '.join(c['bounded_by']) if c.get('bounded_by') else ''})"
     )
     fam = c["misassembled_by_family"]
     con.print("misassembled by family: " + ", ".join(f"{k} {v}" for k, v in fam.items()))
