@@ -16,7 +16,16 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
+from builder import schema
+from builder.errors import UnknownNameError
 from builder.reader import DatasetReader
+
+
+def _check_split(split: str | None, optional: bool) -> None:
+    if split is None and optional:
+        return
+    if split not in schema.SPLITS:
+        raise UnknownNameError("split", str(split), schema.SPLITS)
 
 
 class StatesDataset(Dataset):
@@ -27,6 +36,7 @@ class StatesDataset(Dataset):
     """
 
     def __init__(self, root: str | Path, split: str | None = None):
+        _check_split(split, optional=True)
         self.reader = DatasetReader(root)
         self.root = self.reader.root
         states = self.reader.states
@@ -63,6 +73,7 @@ class PairsDataset(Dataset):
     """
 
     def __init__(self, root: str | Path, split: str, hard: bool = False):
+        _check_split(split, optional=False)
         self.reader = DatasetReader(root)
         self.root = self.reader.root
         pairs = self.reader.pairs

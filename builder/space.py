@@ -79,6 +79,13 @@ class AssemblySpace:
         self._pose_ids: dict = {}
         self._options: dict = {}
         self._attach: dict = {}
+        self._partners: dict[int, list[int]] = {}
+        self._snap: dict = {}
+        self._spheres: dict = {}
+        self._local_ball = []
+        for p in f.parts:
+            lo, hi = p.vertices.min(axis=0), p.vertices.max(axis=0)
+            self._local_ball.append(((lo + hi) / 2.0, float(np.linalg.norm(hi - lo)) / 2.0))
         self.conn = {p.index: [] for p in f.parts}
         self.faces = {p.index: [] for p in f.parts}
         for si, s in enumerate(f.sites):
@@ -88,6 +95,8 @@ class AssemblySpace:
                 self.faces[s.part].append(si)
         self.roles = [f.role_of(p.index) for p in f.parts]
         self.residuals = []
+        self._frames: np.ndarray | None = None  # (n_sites, 4, 4), for _plausible
+        self._rz: dict[float, np.ndarray] = {}
         self.site_targets = self._site_targets()
         # weld pairs without a mating connector pair still connect, at the XML's relative pose
         self.weld_only: dict[tuple[int, int], np.ndarray] = {}
@@ -167,6 +176,26 @@ class AssemblySpace:
         return pid < len(self.slot_owner[g])
 
     # --------------------------------------------------------------- physics
+    def sphere(self, part: int, g: int, pid: int) -> np.ndarray:
+        """``(4,)``: world centre and radius of a ball holding the part at a placement.
+
+        The ball holds the part's vertex box, so all its probe points: parts whose
+        balls are apart cannot interpenetrate, and :meth:`collides` need not look.
+        """
+        key = (part, g, pid)
+        hit = self._spheres.get(key)
+        if hit is None:
+            c, r = self._local_ball[part]
+            pose = self.part_pose(part, g, pid)
+            hit = self._spheres[key] = np.append(pose[:3, :3] @ c + pose[:3, 3], r)
+        return hit
+
+    def near(self, balls: np.ndarray, part: int, g: int, pid: int) -> np.ndarray:
+        """Mask of ``balls`` (``(k, 4)`` from :meth:`sphere`) that may touch the part there."""
+        own = self.sphere(part, g, pid)
+        gap = np.linalg.norm(balls[:, :3] - own[:3], axis=1) - balls[:, 3] - own[3]
+        return gap <= 1e-9
+
     def collides(self, a: int, ga: int, pa: int, b: int, gb: int, pb: int) -> bool:
         key = (ga, pa, gb, pb) if (ga, pa) <= (gb, pb) else (gb, pb, ga, pa)
         hit = self._collide.get(key)
@@ -209,20 +238,23 @@ class AssemblySpace:
         out: dict[tuple[int, int], list[tuple[int, float]]] = {}
         for i, j in f.welds:
             for a, b in ((i, j), (j, i)):
+                cands = [
+                    (sa, sb, ang)
+                    for sa in self.conn[a]
+                    for sb in self.conn[b]
+                    if f.sites[sa].mates(f.sites[sb])
+                    for ang in self.angles(sa, sb)
+                ]
                 best = None
-                for sa in self.conn[a]:
-                    for sb in self.conn[b]:
-                        if not f.sites[sa].mates(f.sites[sb]):
-                            continue
-                        for ang in self.angles(sa, sb):
-                            pose_b = f.parts[a].target @ self.attach_rel(sa, sb, ang)
-                            rel = geometry.invert(f.parts[b].target) @ pose_b
-                            # point correspondences (not surface distance): a symmetric
-                            # part turned onto itself must not win over the intended pair
-                            pts = geometry.transform_points(rel, self.samples[b])
-                            dev = float(np.linalg.norm(pts - self.samples[b], axis=1).mean())
-                            if best is None or dev < best[0] - 1e-12:
-                                best = (dev, sa, sb, ang)
+                for sa, sb, ang in self._plausible(a, b, cands):
+                    pose_b = f.parts[a].target @ self.attach_rel(sa, sb, ang)
+                    rel = geometry.invert(f.parts[b].target) @ pose_b
+                    # point correspondences (not surface distance): a symmetric
+                    # part turned onto itself must not win over the intended pair
+                    pts = geometry.transform_points(rel, self.samples[b])
+                    dev = float(np.linalg.norm(pts - self.samples[b], axis=1).mean())
+                    if best is None or dev < best[0] - 1e-12:
+                        best = (dev, sa, sb, ang)
                 if best is None:
                     continue
                 dev, sa, sb, ang = best
@@ -241,6 +273,45 @@ class AssemblySpace:
                     )
         return out
 
+    def _plausible(self, a: int, b: int, cands: list[tuple]) -> list[tuple]:
+        """The candidates (same order) that may be the closest connection of ``b`` onto ``a``.
+
+        A hub part with k connectors has k candidates per weld, so trying all of them
+        is quadratic in the part count. The mean point distance is at least the
+        distance its sample centroid moves (triangle inequality), so candidates whose
+        centroid moves more than the exact distance of the most promising one (plus a
+        1e-9 m margin, far above the 1e-12 tie rule) cannot win; the survivors go
+        through the exact test in their original order, which keeps every result.
+        """
+        if len(cands) <= 16:
+            return cands
+        f = self.f
+        if self._frames is None:  # every site frame and its inverse, once
+            self._frames = np.stack([s.frame for s in f.sites])
+            inv = np.zeros_like(self._frames)
+            rt = np.transpose(self._frames[:, :3, :3], (0, 2, 1))
+            inv[:, :3, :3] = rt
+            inv[:, :3, 3] = -(rt @ self._frames[:, :3, 3, None])[:, :, 0]
+            inv[:, 3, 3] = 1.0
+            self._inv_frames = inv
+        c = self.samples[b].mean(axis=0)
+        sa_i, sb_i, angs = (np.array(x) for x in zip(*cands, strict=True))
+        for ang in set(angs.tolist()) - set(self._rz):
+            self._rz[ang] = geometry.rot_z(ang)
+        fa, fb = self._frames[sa_i], self._inv_frames[sb_i]
+        rz = np.stack([self._rz[ang] for ang in angs.tolist()])
+        base = geometry.invert(f.parts[b].target) @ f.parts[a].target
+        rel = base @ fa @ rz @ fb  # (k, 4, 4)
+        lower = np.linalg.norm(rel[:, :3, :3] @ c + rel[:, :3, 3] - c, axis=1)
+        k0 = int(np.argmin(lower))
+        sa, sb, ang = cands[k0]
+        pose = geometry.invert(f.parts[b].target) @ (
+            f.parts[a].target @ self.attach_rel(sa, sb, ang)
+        )
+        pts = geometry.transform_points(pose, self.samples[b])
+        bound = float(np.linalg.norm(pts - self.samples[b], axis=1).mean())
+        return [cand for cand, lb in zip(cands, lower, strict=True) if lb <= bound + 1e-9]
+
     # --------------------------------------------------------------- options
     def angles(self, sa: int, sb: int) -> tuple[float, ...]:
         listed = self.f.sites[sa].angles or ()
@@ -253,6 +324,15 @@ class AssemblySpace:
         fa = self.f.sites[sa].frame @ _FLIP if flip_a else self.f.sites[sa].frame
         fb = self.f.sites[sb].frame @ _FLIP if flip_b else self.f.sites[sb].frame
         return fa @ geometry.rot_z(angle) @ geometry.invert(fb)
+
+    def partners(self, a: int) -> list[int]:
+        """Parts ``b`` (ascending) with at least one attach option onto ``a``."""
+        hit = self._partners.get(a)
+        if hit is None:
+            hit = self._partners[a] = [
+                b for b in range(self.f.n_parts) if b != a and self.option_list(a, b)
+            ]
+        return hit
 
     def option_list(self, a: int, b: int) -> list[tuple]:
         hit = self._options.get((a, b))
@@ -310,16 +390,23 @@ class AssemblySpace:
         pid = None
         # correct connector at its slot: snap within that connection's own residual
         if self.is_slot(ga, pa) and self.slot_owner[ga][pa] == a and not (flip_a or flip_b):
-            for slot_part, residual in self.site_targets.get((a, sa), ()):
-                if self.group_of[slot_part] != gb:
-                    continue
-                k = self.own_slot[slot_part]
-                rel = geometry.invert(self.placements[gb][k]) @ rep_pose
-                rep = self.rep_of[gb]
-                pts = geometry.transform_points(rel, self.samples[rep])
-                if self.queries[rep].distance(pts).mean() <= residual + self.same_tol:
-                    pid = k
-                    break
+            # interchangeable parts reach the same pose through the same site: look once
+            grid = np.round(rep_pose[:3] / (1e-6 * self.size)).astype(np.int64)
+            qkey = (a, sa, gb, grid.tobytes())
+            if qkey in self._snap:
+                pid = self._snap[qkey]
+            else:
+                for slot_part, residual in self.site_targets.get((a, sa), ()):
+                    if self.group_of[slot_part] != gb:
+                        continue
+                    k = self.own_slot[slot_part]
+                    rel = geometry.invert(self.placements[gb][k]) @ rep_pose
+                    rep = self.rep_of[gb]
+                    pts = geometry.transform_points(rel, self.samples[rep])
+                    if self.queries[rep].distance(pts).mean() <= residual + self.same_tol:
+                        pid = k
+                        break
+                self._snap[qkey] = pid
         if pid is None:
             pid = self.placement_id(gb, rep_pose)
         slot = self.is_slot(gb, pid)

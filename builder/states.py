@@ -9,7 +9,9 @@ breadth-first enumeration of the states reachable from the seed, capped and stra
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -107,6 +109,33 @@ class EnumerationConfig:
     """Knobs of the enumeration; a dataset version freezes one of these.
 
     Tolerances are fractions of the furniture's assembled bounding-box diagonal.
+
+    Bounds. Time and memory per furniture are bounded by counts of attach options
+    tried, which are deterministic (the same furniture and config give the same
+    states on any machine, loaded or not), and only as a safety net by seconds:
+
+    - ``option_budget``, per layer (states with the same number of parts placed):
+      checked before each state is expanded, so a layer may overrun it by one
+      state's options (kept so for version 1.0.0's bytes);
+    - ``option_budget_total``, over all layers: checked at every attach option, each
+      layer getting at most its fair share of what is left (``left // layers to
+      go``), so a furniture of hundreds of parts still reaches its deep layers.
+      Memory follows (one option makes at most one state);
+    - ``seconds_budget_layer`` and ``seconds_budget``: wall-clock limits per layer
+      and in total, far above what any furniture of versions 1 and 2 needs. A
+      wall-clock bound makes the result depend on the machine's speed, so it is
+      never the primary bound; tripping one is recorded in the counts
+      (``bounded_by``) so that a build can be seen to be machine-dependent.
+
+    A search that a budget stopped records ``exhaustive: false`` (as expand caps
+    do) and ``bounded_by`` naming the budgets; if it stopped short of the complete
+    assembly, the correct assembly is finished one correct attach at a time, so the
+    furniture keeps its positive.
+
+    The budgets other than ``option_budget`` came after version 1.0.0: at their
+    defaults they stop no furniture of versions 1 and 2 (same MANIFEST), and
+    :meth:`to_dict` leaves them out while at their defaults, so those versions'
+    recorded configs and fingerprints keep their bytes.
     """
 
     cap: int = 1000  # negatives kept per furniture
@@ -118,6 +147,21 @@ class EnumerationConfig:
     same_tol: float = 0.01  # max surface deviation for two placements to be one
     penetration_tol: float = 0.01  # depth beyond which a point is inside another part
     penetration_frac: float = 0.02  # share of a part's samples allowed that deep
+    option_budget_total: int = 500_000  # attach options in all layers (fair share per layer)
+    seconds_budget_layer: float = 300.0  # safety net per layer, recorded when it trips
+    seconds_budget: float = 900.0  # safety net per furniture, recorded when it trips
+
+    def to_dict(self) -> dict:
+        """The fields, leaving out :data:`LATE_FIELDS` that are at their defaults."""
+        d = dataclasses.asdict(self)
+        for name in LATE_FIELDS:
+            if d[name] == EnumerationConfig.__dataclass_fields__[name].default:
+                del d[name]
+        return d
+
+
+#: Fields added after version 1.0.0, recorded only when changed from their defaults.
+LATE_FIELDS = ("option_budget_total", "seconds_budget_layer", "seconds_budget")
 
 
 @dataclass
@@ -134,6 +178,8 @@ class Enumeration:
     counts: dict
     exhaustive: bool
     residuals: list[dict]
+    #: options tried (in all, per layer), seconds, budgets that stopped the search
+    effort: dict = field(default_factory=dict)
 
     @property
     def complete(self) -> AssemblyState:
@@ -155,7 +201,8 @@ def enumerate_states(
     end). Results that interpenetrate are rejected; equal geometry is one state
     (interchangeable parts and part self-symmetry included). Layers beyond
     ``expand_cap`` states are expanded from a deterministic stratified sample,
-    which makes ``exhaustive`` false.
+    which makes ``exhaustive`` false; so does any budget of
+    :class:`EnumerationConfig` that stops a layer early (see there for the bounds).
     """
     cfg = config or EnumerationConfig()
     sp = AssemblySpace(f, cfg)
@@ -169,9 +216,18 @@ def enumerate_states(
     layer = [start]
     exhaustive = True
     rejected: set[tuple] = set()
+    t_start = time.monotonic()
+    used = 0  # attach options tried in all layers
+    per_layer: list[int] = []
+    bounded_by: set[str] = set()
+    frontier = start  # a correct state of the deepest layer reached
     for depth in range(1, n):
         nxt: dict[tuple, _Node] = {}
         tried = 0
+        # this layer's fair share of what is left of the total budget
+        share = (cfg.option_budget_total - used) // (n - depth)
+        t_layer = time.monotonic()
+        stop = ""
         for node in layer:
             if tried >= cfg.option_budget:
                 exhaustive = False
@@ -180,12 +236,23 @@ def enumerate_states(
             n_wrong = node.n_wrong(sp)
             occupied = {node.assign[c] for c in placed}
             node_key = node.key()
+            balls = np.stack([sp.sphere(c, *node.assign[c]) for c in placed])
             for a in placed:
                 ga, pa = node.assign[a]
-                for b in range(n):
+                for b in sp.partners(a):
                     if node.assign[b] is not None:
                         continue
                     opts = sp.option_list(a, b)
+                    now = time.monotonic()
+                    if now - t_start > cfg.seconds_budget:
+                        stop = "seconds_total"
+                    elif now - t_layer > cfg.seconds_budget_layer:
+                        stop = "seconds_layer"
+                    elif tried + len(opts) > share:
+                        stop = "options_total"
+                        opts = opts[: max(0, share - tried)]
+                    if stop.startswith("seconds"):
+                        break
                     tried += len(opts)
                     for opt in opts:
                         part, pid, slot, family = sp.place(a, ga, pa, b, opt)
@@ -199,21 +266,46 @@ def enumerate_states(
                         k = tuple(sorted((*node_key, (gb, pid))))
                         if k in found or k in nxt or k in rejected:
                             continue  # geometry alone decides both, so one look is enough
-                        if any(sp.collides(c, *node.assign[c], part, gb, pid) for c in placed):
+                        # only parts whose balls touch can collide (the same answer, faster)
+                        near = sp.near(balls, part, gb, pid)
+                        if any(
+                            sp.collides(c, *node.assign[c], part, gb, pid)
+                            for c, m in zip(placed, near, strict=True)
+                            if m
+                        ):
                             rejected.add(k)
                             continue
                         step = Attach(a, opt[0], part, opt[1], float(opt[2]), family)
-                        nxt[k] = node.with_part(part, gb, pid, family, step)
+                        nxt[k] = node.with_part(part, gb, pid, family, step, slot)
+                    if stop:
+                        break
+                if stop:
+                    break
+            if stop:
+                break
+        used += tried
+        per_layer.append(tried)
+        if stop:
+            exhaustive = False
+            bounded_by.add(stop)
         found.update(nxt)
         # correct states first, so the option budget never starves the way to completion
         layer = [v for v in nxt.values() if not v.n_wrong(sp)]
         n_correct = len(layer)
+        if layer:
+            frontier = layer[0]
         layer += [v for v in nxt.values() if v.n_wrong(sp)]
         if n_correct > cfg.expand_cap_correct or len(layer) - n_correct > cfg.expand_cap:
             exhaustive = False
             layer = _stratified(
                 layer, cfg.expand_cap, sp, geometry.rng_for(cfg.seed, f.id, "expand", depth)
             )
+        if stop == "seconds_total" or not layer:
+            break
+    if bounded_by and not any(len(k) == n for k in found):
+        # a budget stopped the search short of the complete assembly: finish it
+        for node in _finish(sp, frontier):
+            found.setdefault(node.key(), node)
     # summaries first; full states (poses, keys) only for what is kept
     summaries = [node.summary(sp) for node in found.values()]
     complete = [s for s in summaries if s.kind == COMPLETE]
@@ -232,7 +324,57 @@ def enumerate_states(
     counts.update(_count(final))
     counts["total_after_cap"] = len(final)
     counts["exhaustive"] = exhaustive
-    return Enumeration(f.id, final, counts, exhaustive, sp.residuals)
+    if bounded_by:  # only then: records of searches no new budget stopped keep their bytes
+        counts["bounded_by"] = sorted(bounded_by)
+    effort = {
+        "options": used,
+        "options_per_layer": per_layer,
+        "seconds": round(time.monotonic() - t_start, 3),
+        "bounded_by": sorted(bounded_by),
+    }
+    return Enumeration(f.id, final, counts, exhaustive, sp.residuals, effort)
+
+
+def _finish(sp: AssemblySpace, node: _Node) -> list[_Node]:
+    """Correct states from ``node`` to the complete assembly, one correct attach each.
+
+    The first attach (in the enumeration's own order) that puts a part at a free slot
+    of its group without collision is taken; ``[]`` if none leads on.
+    """
+    out = []
+    n = len(node.assign)
+    while len(node.placed()) < n:
+        placed = node.placed()
+        occupied = {node.assign[c] for c in placed}
+        step = None
+        for a in placed:
+            ga, pa = node.assign[a]
+            for b in sp.partners(a):
+                if node.assign[b] is not None:
+                    continue
+                for opt in sp.option_list(a, b):
+                    part, pid, slot, family = sp.place(a, ga, pa, b, opt)
+                    if not slot:
+                        continue
+                    if node.assign[part] is not None:
+                        part = b
+                    gb = int(sp.group_of[part])
+                    if (gb, pid) in occupied or any(
+                        sp.collides(c, *node.assign[c], part, gb, pid) for c in placed
+                    ):
+                        continue
+                    attach = Attach(a, opt[0], part, opt[1], float(opt[2]), family)
+                    step = (part, gb, pid, family, attach)
+                    break
+                if step:
+                    break
+            if step:
+                break
+        if step is None:
+            return []
+        node = node.with_part(*step)
+        out.append(node)
+    return out
 
 
 def _key(furniture_id: str, entries) -> str:
@@ -269,18 +411,29 @@ class _Node:
     family: tuple  # per part: family of the attach that placed it
     steps: tuple
 
-    def with_part(self, part, g, pid, family, step):
+    def with_part(self, part, g, pid, family, step, slot: bool | None = None):
         assign = list(self.assign)
         assign[part] = (int(g), int(pid))
         fam = list(self.family)
         fam[part] = family
-        return _Node(tuple(assign), tuple(fam), self.steps + ((step,) if step else ()))
+        node = _Node(tuple(assign), tuple(fam), self.steps + ((step,) if step else ()))
+        parent = self.__dict__.get("_wrong")
+        if slot is not None and parent is not None:  # carry wrong() along: no O(n) rescan
+            object.__setattr__(node, "_wrong", parent if slot else tuple(sorted((*parent, part))))
+        return node
 
     def placed(self) -> list[int]:
         return [i for i, a in enumerate(self.assign) if a is not None]
 
     def wrong(self, sp: AssemblySpace) -> list[int]:
-        return [i for i, a in enumerate(self.assign) if a is not None and not sp.is_slot(*a)]
+        # computed once per node (slots never change): layers ask many times
+        hit = self.__dict__.get("_wrong")
+        if hit is None:
+            hit = tuple(
+                i for i, a in enumerate(self.assign) if a is not None and not sp.is_slot(*a)
+            )
+            object.__setattr__(self, "_wrong", hit)
+        return list(hit)
 
     def n_wrong(self, sp: AssemblySpace) -> int:
         return len(self.wrong(sp))
@@ -290,7 +443,7 @@ class _Node:
 
     def summary(self, sp: AssemblySpace) -> _Summary:
         wrong = self.wrong(sp)
-        n_placed = sum(a is not None for a in self.assign)
+        n_placed = len(self.assign) - self.assign.count(None)
         if wrong:
             kind = MISASSEMBLED
         elif n_placed == len(self.assign):
