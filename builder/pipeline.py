@@ -3,10 +3,16 @@
 Work is split into independent units, one per furniture (enumerate, point clouds,
 USD, views, MCAP). Each unit writes its files atomically and then a completion
 record under ``.build/``; a killed build rerun skips completed units and ends
-with the same MANIFEST. A final single-process step writes the tables, the benchmark
-pairs, ``dataset_info.json``, the card, ``croissant.json`` and ``MANIFEST``, and
-removes ``.build/``. Units run on a local process pool or on Ray; their bytes do
-not depend on which, nor on the worker count.
+with the same MANIFEST. A final single-process step removes files no unit wrote
+(:mod:`builder.layout`), writes the tables, the benchmark pairs,
+``dataset_info.json``, the card, ``croissant.json`` and ``MANIFEST``, and removes
+``.build/`` (kept when units failed under ``--keep-going``, so a rerun retries just
+those). Units run on a local process pool or on Ray; their bytes do not depend on
+which, nor on the worker count.
+
+A folder is written by one build at a time (:mod:`builder.lock`) and only for its
+own config: a folder holding the dataset or completion records of another
+config (:mod:`builder.identity`) is refused with one line.
 """
 
 from __future__ import annotations
@@ -15,6 +21,8 @@ import hashlib
 import json
 import os
 import shutil
+import sys
+import time
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -23,9 +31,10 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 import builder
-from builder import schema
+from builder import layout, schema
 from builder.errors import Assembly2DError, AssetError, ConfigError, DatasetError
 from builder.geometry import rng_for
+from builder.identity import Identity
 from builder.store import TMP_PREFIX, atomic_write_bytes, atomic_write_text, sha256_file
 from builder.versions import FurnitureSpec, VersionConfig
 
@@ -92,10 +101,18 @@ def run_unit(spec: FurnitureSpec, shard: str, cfg: VersionConfig, root: str, ass
     from builder import assembly, camera, pointcloud, render, sequence, usd
 
     root = Path(root)
+    clock = [time.perf_counter()]
+    seconds = {}
+
+    def lap(stage: str) -> None:  # per-stage wall time, for the build's breakdown
+        clock.append(time.perf_counter())
+        seconds[stage] = round(clock[-1] - clock[-2], 3)
+
     f = load_spec(spec, assets, cfg.seed)
     if f.cls != spec.cls:
         raise ConfigError(f"furniture {spec.id!r}: class {f.cls!r}, config says {spec.cls!r}")
     e = assembly.enumerate_states(f, cfg.enumeration_for(spec))
+    lap("enumerate")
     files: list[Path] = []
 
     # point clouds: one shard per furniture
@@ -118,12 +135,14 @@ def run_unit(spec: FurnitureSpec, shard: str, cfg: VersionConfig, root: str, ass
     shard_path = root / shard
     pointcloud.write_shard(shard_path, rows)
     files.append(shard_path)
+    lap("pointclouds")
 
     # USD
     usd_dir = root / "usd" / f.id
     parts_path = usd.write_parts_layer(f, usd_dir / "parts.usda")
     states_path = usd.write_states_layer(f, e.states, parts_path, usd_dir / "states.usda")
     files += [Path(parts_path), Path(states_path)]
+    lap("usd")
 
     # views
     renderer = render.LineRenderer.from_furniture(f)
@@ -136,6 +155,7 @@ def run_unit(spec: FurnitureSpec, shard: str, cfg: VersionConfig, root: str, ass
         files.append(root / rel)
         views.append({"view_id": f"{f.id}-az{az:03d}", "azimuth": az, "path": rel})
         drawing = png if drawing is None else drawing
+    lap("views")
 
     # MCAP: the correct assembly order, step by step
     order = assembly.assembly_order(f, e.complete)
@@ -148,6 +168,7 @@ def run_unit(spec: FurnitureSpec, shard: str, cfg: VersionConfig, root: str, ass
         root / "mcap" / f"{f.id}.mcap", f, order, drawing, seq_clouds
     )
     files.append(Path(mcap_path))
+    lap("mcap")
 
     states = []
     for i, s in enumerate(e.states):
@@ -182,6 +203,7 @@ def run_unit(spec: FurnitureSpec, shard: str, cfg: VersionConfig, root: str, ass
         "states": states,
         "views": views,
         "files": {str(p.relative_to(root)): sha256_file(p) for p in files},
+        "seconds": seconds,
     }
 
 
@@ -201,7 +223,7 @@ def plan(cfg: VersionConfig) -> list[tuple[FurnitureSpec, str]]:
     for split, specs in cfg.splits().items():
         specs = sorted(specs, key=lambda s: s.id)
         for i, spec in enumerate(specs):
-            out.append((spec, f"pointclouds/{split}-{i:05d}-of-{len(specs):05d}.parquet"))
+            out.append((spec, layout.shard_name(split, i, len(specs))))
     return sorted(out, key=lambda u: u[0].id)
 
 
@@ -210,10 +232,13 @@ def fingerprint(cfg: VersionConfig, source_files: dict) -> str:
     return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()
 
 
-def _record_ok(record_path: Path, root: Path) -> dict | None:
+def _record_ok(record_path: Path, root: Path, identity: str) -> dict | None:
+    """The completion record at ``record_path`` if it is of this identity and its files intact."""
     try:
         record = json.loads(record_path.read_text())
     except (OSError, ValueError):
+        return None
+    if not isinstance(record, dict) or record.get("identity") != identity:
         return None
     for rel, digest in record.get("files", {}).items():
         p = root / rel
@@ -233,8 +258,6 @@ def build(
     progress: bool = True,
 ) -> Path:
     """Build ``cfg`` under ``out/assembly2d/<version>/`` and return that folder."""
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
-
     out = Path(out)
     check_out_dir(out)
     if any(s.source == "ikea" for s in cfg.furniture):
@@ -242,16 +265,53 @@ def build(
 
         assets = str(assets_mod.resolve(assets))
     root = dataset_root(out, cfg)
+    from builder import lock
+
+    with lock.hold(root):
+        return _build_locked(cfg, root, assets, workers, executor, address, keep_going, progress)
+
+
+def _claimed_by_other(root: Path, ident: Identity) -> list[str]:
+    """How the records or dataset in ``root`` differ from ``ident`` (empty: ours, or none)."""
+    try:
+        other = Identity.from_json(json.loads((root / BUILD_DIR / "identity.json").read_text()))
+    except FileNotFoundError:
+        other = None
+    except (OSError, ValueError, KeyError, TypeError):
+        other = None  # unreadable: each record still carries its identity
+    if other is not None and other.digest != ident.digest:
+        return ident.differences(other)
+    try:
+        info = json.loads((root / "dataset_info.json").read_text())
+    except (OSError, ValueError):
+        return []  # none, or unreadable: nothing of it is reused, stray files are removed
+    return ident.check_info(info)
+
+
+def _build_locked(cfg, root, assets, workers, executor, address, keep_going, progress) -> Path:
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
+
+    ident = Identity.of(cfg)
+    other = _claimed_by_other(root, ident)
+    if other:
+        raise ConfigError(
+            f"{root} holds a build of another config ({'; '.join(other[:3])}); "
+            "use another --out, or delete that folder to rebuild it"
+        )
     if (root / "MANIFEST").is_file() and not (root / BUILD_DIR).exists():
-        if not verify(root):
-            return root  # complete and intact: nothing to do
+        problems = verify(root)
+        if not problems and not json.loads((root / "dataset_info.json").read_text()).get(
+            "failures"
+        ):
+            return root  # this config, complete and intact: nothing to do
     records_dir = root / BUILD_DIR / "units"
     records_dir.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(root / BUILD_DIR / "identity.json", json.dumps(ident.to_json()))
     units = plan(cfg)
     records: dict[str, dict] = {}
     todo = []
     for spec, shard in units:
-        rec = _record_ok(records_dir / f"{spec.id}.json", root)
+        rec = _record_ok(records_dir / f"{spec.id}.json", root, ident.digest)
         if rec is not None:
             records[spec.id] = rec
         else:
@@ -261,6 +321,7 @@ def build(
     def finish(rec: dict) -> None:
         records[rec["furniture_id"]] = rec
         if "error" not in rec:  # failures are not completions: a rerun tries again
+            rec["identity"] = ident.digest
             atomic_write_text(records_dir / f"{rec['furniture_id']}.json", json.dumps(rec))
 
     columns = (
@@ -272,12 +333,32 @@ def build(
     with Progress(*columns, disable=not progress, transient=False) as bar:
         task = bar.add_task(f"building {cfg.version}", total=len(units), completed=len(records))
         args = [(spec, shard, cfg, str(root), assets, keep_going) for spec, shard in todo]
+        t0 = time.perf_counter()
         for rec in _execute(args, executor, workers, address):
             finish(rec)
             bar.advance(task)
-    finalize(cfg, root, [records[s.id] for s, _ in units])
-    shutil.rmtree(root / BUILD_DIR)
+        t_units = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    info = finalize(cfg, root, [records[s.id] for s, _ in units])
+    if not info["failures"]:  # kept otherwise: the next run retries the failed units only
+        shutil.rmtree(root / BUILD_DIR)
+    if progress:
+        _print_breakdown(records.values(), t_units, time.perf_counter() - t0, len(todo))
     return root
+
+
+def _print_breakdown(records, t_units: float, t_final: float, n_run: int) -> None:
+    """One stderr line: wall time of the unit and final steps, stage seconds summed over units."""
+    total: dict[str, float] = {}
+    for r in records:
+        for stage, s in r.get("seconds", {}).items():
+            total[stage] = total.get(stage, 0.0) + s
+    stages = ", ".join(f"{k} {v:.1f}" for k, v in total.items())
+    print(
+        f"units: {n_run} run, {t_units:.1f} s wall (stage seconds summed over all units: "
+        f"{stages}); final step {t_final:.1f} s",
+        file=sys.stderr,
+    )
 
 
 def _execute(args: list[tuple], executor: str, workers: int, address: str | None) -> Iterable[dict]:
@@ -293,8 +374,15 @@ def _execute(args: list[tuple], executor: str, workers: int, address: str | None
         import concurrent.futures as cf
         import multiprocessing as mp
 
-        # spawn: no forked Embree/open3d state; results are gathered as they finish
-        with cf.ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
+        from builder.workers import die_with_parent
+
+        # spawn: no forked Embree/open3d state; workers die with this process (SIGKILL included)
+        with cf.ProcessPoolExecutor(
+            workers,
+            mp_context=mp.get_context("spawn"),
+            initializer=die_with_parent,
+            initargs=(os.getpid(),),
+        ) as pool:
             futures = [pool.submit(_unit_or_error, *a) for a in args]
             for fut in cf.as_completed(futures):
                 yield fut.result()
@@ -507,6 +595,14 @@ def finalize(cfg: VersionConfig, root: Path, records: list[dict]) -> dict:
                     "path": v["path"],
                 }
             )
+    keep = set(layout.FINAL_FILES).union(*(r["files"] for r in ok))
+    removed = layout.remove_strays(root, keep, skip=BUILD_DIR)
+    if removed:
+        print(
+            f"{root}: removed {len(removed)} file(s) this build did not write "
+            f"({', '.join(removed[:3])}{', ...' if len(removed) > 3 else ''})",
+            file=sys.stderr,
+        )
     pairs = make_pairs(cfg, ok)
     _write_table(root, "furniture", sorted(furniture_rows, key=lambda x: x["furniture_id"]))
     _write_table(root, "states", sorted(state_rows, key=lambda x: x["state_id"]))
@@ -648,7 +744,9 @@ def verify(root: str | os.PathLike) -> list[str]:
         if not got.remove_metadata().equals(schema.POINTCLOUDS):
             problems.append(f"{root / rel}: schema differs from builder.schema.POINTCLOUDS")
     try:
-        json.loads((root / "dataset_info.json").read_text())
+        info = json.loads((root / "dataset_info.json").read_text())
     except (OSError, ValueError) as exc:
         problems.append(f"{root / 'dataset_info.json'}: unreadable ({exc})")
+    else:
+        problems += layout.check_counts(root, info, present)
     return problems

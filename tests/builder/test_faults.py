@@ -165,7 +165,6 @@ def clean(tmp_path_factory):
 
 # ------------------------------------------------------- issue 16, item 1: identity
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="issue 16.1: the no-op shortcut ignores the config")
 def test_subset_then_other_subset_is_refused(tmp_path, mark):
     out = tmp_path / "out"
     root = out / "assembly2d" / TAG
@@ -178,7 +177,6 @@ def test_subset_then_other_subset_is_refused(tmp_path, mark):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="issue 16.1: completion records of another config reused")
 def test_records_of_another_config_are_not_reused(tmp_path, mark, clean):
     out = tmp_path / "out"
     root = out / "assembly2d" / TAG
@@ -207,7 +205,6 @@ def _copy_assets(dst: Path, ids: list[str]) -> Path:
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="issue 16.2: --keep-going failures never retried")
 def test_keep_going_failure_is_retried_after_fix(tmp_path, mark):
     ids = ["table_lack_0825", "chair_bernhard_0146"]
     src = _copy_assets(tmp_path / "assets", ids)
@@ -246,7 +243,6 @@ def test_keep_going_failure_is_retried_after_fix(tmp_path, mark):
 
 # ------------------------------------------ issue 16, item 3: stray files and verify
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="issue 16.3: stray files enter MANIFEST on rebuild")
 def test_stray_files_do_not_enter_manifest(tmp_path, mark):
     out = tmp_path / "out"
     root = out / "assembly2d" / TAG
@@ -262,7 +258,6 @@ def test_stray_files_do_not_enter_manifest(tmp_path, mark):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="issue 16.3: verify ignores shard sets and counts")
 def test_verify_checks_shards_and_counts_against_info(tmp_path, clean):
     root = tmp_path / "copy"
     shutil.copytree(clean(4), root)
@@ -283,7 +278,6 @@ def test_verify_checks_shards_and_counts_against_info(tmp_path, clean):
 
 # ---------------------------------------- issue 16, item 4: workers die with the parent
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="issue 16.4: pool workers outlive a killed build")
 def test_workers_exit_when_build_is_killed(tmp_path, mark):
     out = tmp_path / "out"
     proc = _start(out, "--limit", "6", "--workers", "2", mark=mark)
@@ -297,7 +291,6 @@ def test_workers_exit_when_build_is_killed(tmp_path, mark):
 
 # ------------------------------------------- issue 16, item 5: one build per folder
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="issue 16.5: concurrent builds are not locked")
 def test_concurrent_build_is_refused(tmp_path, mark, clean):
     out = tmp_path / "out"
     root = out / "assembly2d" / TAG
