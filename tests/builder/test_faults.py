@@ -24,9 +24,10 @@ import time
 import uuid
 from pathlib import Path
 
+import numpy as np
 import pytest
 
-from builder import pipeline
+from builder import layout, lock, pipeline
 from tests.builder.assets_path import ikea_assets
 
 REPO = Path(__file__).resolve().parents[2]
@@ -110,6 +111,7 @@ def _start(out: Path, *extra: str, mark: str) -> subprocess.Popen:
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         text=True,
+        start_new_session=True,  # so a test can kill the whole group too
     )
 
 
@@ -303,3 +305,133 @@ def test_concurrent_build_is_refused(tmp_path, mark, clean):
     assert first.wait(timeout=600) == 0, first.stderr.read()
     _same_manifest(clean(4) / "MANIFEST", root / "MANIFEST")
     _no_leftovers(mark)
+
+
+# ------------------------------------------------- random kills, then resume (item 6)
+def _resumed_is_clean(out: Path, limit: int, mark: str, clean) -> None:
+    """Rerunning the build ends with the clean build's MANIFEST, no records, lock or process."""
+    root = out / "assembly2d" / TAG
+    res = _build(out, "--limit", str(limit), "--workers", "2", mark=mark)
+    assert res.returncode == 0, res.stderr
+    _same_manifest(clean(limit) / "MANIFEST", root / "MANIFEST")
+    assert pipeline.verify(root) == []
+    assert not (root / ".build").exists() and not lock.lock_path(root).exists()
+    _no_leftovers(mark)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_sigkill_during_units_then_resume(tmp_path, mark, clean, seed):
+    """Kill after a drawn number of completed units plus a drawn delay; the main or the group."""
+    rng = np.random.default_rng(seed)
+    done_before, delay = int(rng.integers(0, 4)), float(rng.uniform(0.0, 3.0))
+    group = bool(rng.integers(0, 2))
+    out = tmp_path / "out"
+    units = out / "assembly2d" / TAG / ".build" / "units"
+    proc = _start(out, "--limit", "4", "--workers", "2", mark=mark)
+    _wait_for(lambda: units.is_dir() and len(list(units.glob("*.json"))) >= done_before)
+    time.sleep(delay)
+    if group:
+        os.killpg(proc.pid, signal.SIGKILL)
+    else:
+        os.kill(proc.pid, signal.SIGKILL)  # the workers must go by themselves
+    proc.wait()
+    _no_leftovers(mark)
+    _resumed_is_clean(out, 4, mark, clean)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [3, 6, 7])  # croissant.json, tables/pairs.parquet, MANIFEST
+def test_sigkill_during_finalize_then_resume(tmp_path, mark, clean, seed):
+    """Kill as soon as a drawn file of the final step appears (plus up to 10 ms)."""
+    rng = np.random.default_rng(seed)
+    target = layout.FINAL_FILES[int(rng.integers(0, len(layout.FINAL_FILES)))]
+    delay = float(rng.uniform(0.0, 0.01))
+    out = tmp_path / "out"
+    root = out / "assembly2d" / TAG
+    proc = _start(out, "--limit", "4", "--workers", "1", mark=mark)
+    _wait_for(lambda: (root / target).exists() or proc.poll() is not None, step=0.002)
+    time.sleep(delay)
+    assert proc.poll() is None, f"the build ended before {target} was seen"
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert (root / ".build").exists()  # killed inside the final step, not after it
+    _resumed_is_clean(out, 4, mark, clean)
+
+
+@pytest.mark.slow
+def test_damaged_records_and_unit_files_are_redone(tmp_path, mark, clean):
+    out = tmp_path / "out"
+    root = out / "assembly2d" / TAG
+    units = root / ".build" / "units"
+    proc = _start(out, "--limit", "4", "--workers", "1", mark=mark)
+    _wait_for(lambda: units.is_dir() and len(list(units.glob("*.json"))) >= 2)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    first, second = sorted(units.glob("*.json"))[:2]
+    first.write_text('{"furniture_id": ')  # a torn record
+    rel = sorted(json.loads(second.read_text())["files"])[0]
+    data = bytearray((root / rel).read_bytes())
+    data[len(data) // 2] ^= 0xFF  # a unit file that rotted after its record was written
+    (root / rel).write_bytes(bytes(data))
+    _resumed_is_clean(out, 4, mark, clean)
+
+
+# ------------------------------------------- tamper with a finished dataset (item 6)
+@pytest.mark.slow
+def test_corrupt_delete_add_then_verify_and_rebuild(tmp_path, mark, clean):
+    out = tmp_path / "out"
+    root = out / "assembly2d" / TAG
+    shutil.copytree(clean(4), root)
+    png = sorted((root / "views").rglob("*.png"))[3]
+    png.write_bytes(png.read_bytes()[:-7])
+    mcap = sorted((root / "mcap").glob("*.mcap"))[0]
+    mcap.unlink()
+    junk = root / "usd" / "notes.txt"
+    junk.write_text("mine")
+    res = subprocess.run(
+        [sys.executable, "-m", "builder", "verify", str(root)],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+    )
+    assert res.returncode == 1 and "Traceback" not in res.stderr
+    for p, what in ((png, "changed"), (mcap, "missing"), (junk, "extra file")):
+        assert f"{p}: {what}" in res.stderr, res.stderr
+    _resumed_is_clean(out, 4, mark, clean)
+    assert not junk.exists()
+
+
+@pytest.mark.slow
+def test_unreadable_dataset_info_is_rebuilt(tmp_path, mark, clean):
+    out = tmp_path / "out"
+    root = out / "assembly2d" / TAG
+    shutil.copytree(clean(4), root)
+    (root / "dataset_info.json").write_text("{not json")
+    assert any("dataset_info.json" in p for p in pipeline.verify(root))
+    _resumed_is_clean(out, 4, mark, clean)
+
+
+# ------------------------------------------------------------------- locks (item 5)
+def test_held_lock_refuses_with_one_line(tmp_path, mark):
+    out = tmp_path / "out"
+    root = out / "assembly2d" / TAG
+    with lock.hold(root) as path:
+        res = _build(out, "--limit", "2", mark=mark)
+        assert path.is_file() and str(os.getpid()) in path.read_text()
+    _refused(res, root)
+    assert "another build" in res.stderr and f"pid {os.getpid()}" in res.stderr
+    assert not root.exists() and not lock.lock_path(root).exists()
+
+
+@pytest.mark.slow
+def test_stale_lock_of_dead_process_is_taken_over(tmp_path, mark, clean):
+    out = tmp_path / "out"
+    root = out / "assembly2d" / TAG
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    path = lock.lock_path(root)
+    path.parent.mkdir(parents=True)
+    doc = {"pid": dead.pid, "host": os.uname().nodename, "since": "2026-01-01T00:00:00Z"}
+    path.write_text(json.dumps(doc))
+    _resumed_is_clean(out, 4, mark, clean)
