@@ -13,6 +13,9 @@ which, nor on the worker count.
 A folder is written by one build at a time (:mod:`builder.lock`) and only for its
 own config: a folder holding the dataset or completion records of another
 config (:mod:`builder.identity`) is refused with one line.
+
+(Over 600 lines: the build's steps from unit to MANIFEST and its verify, read top to
+bottom; the folder concepts live in identity, lock, layout and workers.)
 """
 
 from __future__ import annotations
