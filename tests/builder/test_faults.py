@@ -152,17 +152,18 @@ def _same_manifest(a: Path, b: Path) -> None:
 def clean(tmp_path_factory):
     """``clean(limit)``: the dataset folder of a clean ``--limit`` build (built once each)."""
     built: dict[int, Path] = {}
+    m = uuid.uuid4().hex
 
     def get(limit: int) -> Path:
         if limit not in built:
             out = tmp_path_factory.mktemp(f"clean{limit}")
-            res = _build(out, "--limit", str(limit), "--workers", "2", mark="clean")
+            res = _build(out, "--limit", str(limit), "--workers", "2", mark=m)
             assert res.returncode == 0, res.stderr
             built[limit] = out / "assembly2d" / TAG
         return built[limit]
 
     yield get
-    _kill_marked("clean")
+    _kill_marked(m)
 
 
 # ------------------------------------------------------- issue 16, item 1: identity
