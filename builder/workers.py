@@ -5,8 +5,10 @@ process pool's workers (about 0.5 GB each) would go on without it. Every local
 pool worker therefore runs :func:`die_with_parent` as its initializer: on Linux
 it asks the kernel to SIGKILL it when its parent dies (``prctl(PR_SET_PDEATHSIG)``
 through ctypes); elsewhere a daemon thread polls the parent PID every second.
-Ray's workers are Ray's to manage: a local cluster started by ``ray.init`` shares
-its driver's fate through Ray's own mechanism (best effort, not tested here).
+Ray's workers are Ray's to manage (best effort): the processes of a local cluster
+started by ``ray.init`` share the driver's fate, as Ray sets the same
+``PR_SET_PDEATHSIG`` on them (``ray._private.utils.set_kill_on_parent_death_linux``);
+not tested here, and a remote cluster's workers end with the job as Ray decides.
 """
 
 from __future__ import annotations
