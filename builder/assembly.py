@@ -134,6 +134,10 @@ class Enumeration:
     counts: dict
     exhaustive: bool
     residuals: list[dict]
+    #: every enumerated negative before the cap (summaries: ``kind``, ``errors``,
+    #: ``node``) and the space that turns one into a state (``node.to_state(space)``)
+    pool: list = field(default_factory=list, repr=False)
+    space: object = field(default=None, repr=False)
 
     @property
     def complete(self) -> AssemblyState:
@@ -522,7 +526,7 @@ def enumerate_states(
     counts.update(_count(final))
     counts["total_after_cap"] = len(final)
     counts["exhaustive"] = exhaustive
-    return Enumeration(f.id, final, counts, exhaustive, sp.residuals)
+    return Enumeration(f.id, final, counts, exhaustive, sp.residuals, negatives, sp)
 
 
 def _key(furniture_id: str, entries) -> str:

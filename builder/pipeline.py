@@ -98,9 +98,32 @@ def run_unit(spec: FurnitureSpec, shard: str, cfg: VersionConfig, root: str, ass
     e = assembly.enumerate_states(f, cfg.enumeration_for(spec))
     files: list[Path] = []
 
+    # views (kept in memory: the pairs' difficulty compares drawings with them)
+    renderer = render.LineRenderer.from_furniture(f)
+    views, images = [], []
+    drawing = None
+    for az in camera.view_azimuths(spec.split)[:: cfg.view_step]:
+        img = renderer.render(camera.Camera(az, size=cfg.view_size))
+        png = render.encode_png(img)
+        rel = f"views/{spec.split}/{f.cls}/{f.id}/{az:03d}.png"
+        atomic_write_bytes(root / rel, png)
+        files.append(root / rel)
+        views.append({"view_id": f"{f.id}-az{az:03d}", "azimuth": az, "path": rel})
+        images.append(img)
+        drawing = png if drawing is None else drawing
+
+    # subtle negatives mined from every enumerated state; new ones join the states
+    tiering = None
+    all_states = list(e.states)
+    if cfg.tiers is not None:
+        from builder.pair_difficulty import UnitTiers
+
+        tiering = UnitTiers(cfg, spec, f, e, views, images)
+        all_states += tiering.mine()
+
     # point clouds: one shard per furniture
     rows, stats, clouds = [], {}, {}
-    for s in e.states:
+    for s in all_states:
         pts, nrm = pointcloud.sample_state(
             f, s, cfg.n_points, rng=rng_for(cfg.seed, s.id, "points")
         )
@@ -122,20 +145,9 @@ def run_unit(spec: FurnitureSpec, shard: str, cfg: VersionConfig, root: str, ass
     # USD
     usd_dir = root / "usd" / f.id
     parts_path = usd.write_parts_layer(f, usd_dir / "parts.usda")
-    states_path = usd.write_states_layer(f, e.states, parts_path, usd_dir / "states.usda")
+    states_path = usd.write_states_layer(f, all_states, parts_path, usd_dir / "states.usda")
     files += [Path(parts_path), Path(states_path)]
-
-    # views
-    renderer = render.LineRenderer.from_furniture(f)
-    views = []
-    drawing = None
-    for az in camera.view_azimuths(spec.split)[:: cfg.view_step]:
-        png = render.encode_png(renderer.render(camera.Camera(az, size=cfg.view_size)))
-        rel = f"views/{spec.split}/{f.cls}/{f.id}/{az:03d}.png"
-        atomic_write_bytes(root / rel, png)
-        files.append(root / rel)
-        views.append({"view_id": f"{f.id}-az{az:03d}", "azimuth": az, "path": rel})
-        drawing = png if drawing is None else drawing
+    difficulty = tiering.measure(clouds) if tiering is not None else {}
 
     # MCAP: the correct assembly order, step by step
     order = assembly.assembly_order(f, e.complete)
@@ -150,7 +162,8 @@ def run_unit(spec: FurnitureSpec, shard: str, cfg: VersionConfig, root: str, ass
     files.append(Path(mcap_path))
 
     states = []
-    for i, s in enumerate(e.states):
+    n_kept = len(e.states)
+    for i, s in enumerate(all_states):
         states.append(
             {
                 "state_id": s.id,
@@ -163,8 +176,11 @@ def run_unit(spec: FurnitureSpec, shard: str, cfg: VersionConfig, root: str, ass
                 "usd_prim": usd.state_prim_path(f.id, s.id),
                 "pointcloud_row": i,
                 "stats": stats[s.id],
+                # beyond the cap, for the subtle tier: not in the capped pools of pairs
+                "mined": i >= n_kept,
             }
         )
+    counts = {**e.counts, "mined_states": len(all_states) - n_kept}
     return {
         "furniture_id": f.id,
         "class": f.cls,
@@ -176,11 +192,12 @@ def run_unit(spec: FurnitureSpec, shard: str, cfg: VersionConfig, root: str, ass
         "source_kind": spec.source,
         "license": f.license,
         "source_files": f.source_files,
-        "counts": e.counts,
+        "counts": counts,
         "pointcloud_path": shard,
         "usd_path": f"usd/{f.id}/states.usda",
         "states": states,
         "views": views,
+        "difficulty": difficulty,
         "files": {str(p.relative_to(root)): sha256_file(p) for p in files},
     }
 
@@ -341,8 +358,68 @@ def _write_table(root: Path, name: str, rows: list[dict]) -> None:
     os.replace(tmp, path)
 
 
-def make_pairs(cfg: VersionConfig, records: list[dict]) -> list[dict]:
-    """Balanced benchmark pairs per split, negatives stratified by kind, with a hard tier.
+NEGATIVE_KINDS = ("incomplete", "misassembled", "other_furniture")
+
+
+def draw_negatives(
+    rng: np.random.Generator, k: int, sizes: dict[str, int], n_views: int
+) -> list[tuple[str, int, int]]:
+    """The negatives of one drawn furniture: ``(kind, index in its pool, view index)``.
+
+    ``k`` split evenly over :data:`NEGATIVE_KINDS` (:func:`_split_quota`), each kind's
+    picks sorted, then one random view per negative. Both :func:`make_pairs` and the
+    build unit (which measures the pairs' difficulty) call it, with the same generator.
+    """
+    quota = _split_quota(k, sizes)
+    picks = []
+    for kind in NEGATIVE_KINDS:
+        if not quota[kind]:
+            continue
+        # other furniture are few: repeat them (each pair still shows another view)
+        replace = kind == "other_furniture" and quota[kind] > sizes[kind]
+        idx = rng.choice(sizes[kind], size=quota[kind], replace=replace)
+        picks += [(kind, int(i)) for i in np.sort(idx)]
+    return [(kind, i, int(rng.integers(n_views))) for kind, i in picks]
+
+
+def _other_furniture(spec_id: str, cls: str, split: str, pool: list, key=lambda o: o) -> list:
+    """Furniture of ``cls`` but ``spec_id``, sorted by id; those of ``split`` only if any."""
+    others = sorted(
+        (o for o in pool if key(o)["class"] == cls and key(o)["furniture_id"] != spec_id),
+        key=lambda o: (key(o)["split"] != split, key(o)["furniture_id"]),
+    )
+    same_split = [o for o in others if key(o)["split"] == split]
+    return same_split or others
+
+
+def n_other_furniture(cfg: VersionConfig, spec: FurnitureSpec) -> int:
+    """How many other furniture :func:`make_pairs` draws ``spec``'s negatives from."""
+    pool = [{"class": f.cls, "furniture_id": f.id, "split": f.split} for f in cfg.furniture]
+    return len(_other_furniture(spec.id, spec.cls, spec.split, pool))
+
+
+class _ViewDrawings:
+    """Views of the built dataset as :class:`builder.difficulty.Drawing` (read once)."""
+
+    def __init__(self, root: Path):
+        self.root = root
+        self._memo: dict[str, object] = {}
+
+    def get(self, path: str):
+        import cv2
+
+        from builder import difficulty
+
+        if path not in self._memo:
+            img = cv2.imread(str(self.root / path), cv2.IMREAD_GRAYSCALE)
+            if img is None:
+                raise DatasetError(f"{self.root / path}: unreadable view")
+            self._memo[path] = difficulty.Drawing.of(img)
+        return self._memo[path]
+
+
+def make_pairs(cfg: VersionConfig, records: list[dict], root: Path | None = None) -> list[dict]:
+    """Balanced benchmark pairs per split, negatives stratified by kind, with tiers.
 
     For each drawn furniture F: K negatives split evenly over ``incomplete``,
     ``misassembled`` (F's states) and ``other_furniture`` (the complete state of
@@ -351,12 +428,21 @@ def make_pairs(cfg: VersionConfig, records: list[dict]) -> list[dict]:
     tier keeps negatives that have every part placed (misassembled) or are another
     furniture, and whose cloud extent and spread are within ``hard_stat_tolerance``
     of F's complete cloud, plus as many positives.
+
+    With ``cfg.tiers`` (1.1.0 on), every negative carries its difficulty
+    (:mod:`builder.difficulty`; F's own states measured by the build unit, other
+    furniture here from the two furniture's views under ``root``), the ``subtle`` and
+    ``ambiguous`` flags (plus as many positives each), and the subtle negatives the
+    unit mined follow the K (``mined``), with as many more positives.
     """
     ok = [r for r in records if "error" not in r]
     complete = {}
     for r in ok:
         c = next(s for s in r["states"] if s["kind"] == "complete")
         complete[r["furniture_id"]] = (r, c)
+    tiers = cfg.tiers
+    drawings = _ViewDrawings(root) if (tiers is not None and root is not None) else None
+    view_at = {r["furniture_id"]: {v["azimuth"]: v for v in r["views"]} for r in ok}
     pairs = []
     tol = cfg.hard_stat_tolerance
     for split in schema.SPLITS:
@@ -365,55 +451,71 @@ def make_pairs(cfg: VersionConfig, records: list[dict]) -> list[dict]:
             rng = rng_for(cfg.seed, "pairs", split, fid)
             k = cfg.pairs_per_furniture[split]
             _, pos = complete[fid]
-            others = sorted(
-                (o for o in ok if o["class"] == cls and o["furniture_id"] != fid),
-                key=lambda o: (o["split"] != split, o["furniture_id"]),
-            )
-            same_split = [o for o in others if o["split"] == split]
-            others = same_split or others
+            others = _other_furniture(fid, cls, split, ok)
             pools = {
-                "incomplete": [(r, s) for s in r["states"] if s["kind"] == "incomplete"],
-                "misassembled": [(r, s) for s in r["states"] if s["kind"] == "misassembled"],
+                "incomplete": [
+                    (r, s) for s in r["states"] if s["kind"] == "incomplete" and not s.get("mined")
+                ],
+                "misassembled": [
+                    (r, s)
+                    for s in r["states"]
+                    if s["kind"] == "misassembled" and not s.get("mined")
+                ],
                 "other_furniture": [complete[o["furniture_id"]] for o in others],
             }
-            quota = _split_quota(k, {kind: len(v) for kind, v in pools.items()})
-            negatives = []
-            for kind in ("incomplete", "misassembled", "other_furniture"):
-                pool = pools[kind]
-                if not quota[kind]:
-                    continue
-                # other furniture are few: repeat them (each pair still shows another view)
-                replace = kind == "other_furniture" and quota[kind] > len(pool)
-                idx = rng.choice(len(pool), size=quota[kind], replace=replace)
-                negatives += [(kind, *pool[i]) for i in np.sort(idx)]
             views = r["views"]
+            sizes = {kind: len(v) for kind, v in pools.items()}
+            negatives = [
+                (kind, *pools[kind][i], views[v])
+                for kind, i, v in draw_negatives(rng, k, sizes, len(views))
+            ]
+            measured = (r.get("difficulty") or {}).get("pairs", {})
+            ref_cloud = (r.get("difficulty") or {}).get("chamfer_cloud")
+            diff = []
+            for kind, rec, s, v in negatives:
+                d = None
+                if tiers is None:
+                    pass
+                elif kind != "other_furniture":
+                    d = measured.get(f"{s['state_id']}|{v['view_id']}")
+                else:
+                    d = _other_difficulty(drawings, rec, view_at, v, ref_cloud)
+                diff.append(d)
+            mined = (r.get("difficulty") or {}).get("mined", []) if tiers is not None else []
+            by_id = {s["state_id"]: s for s in r["states"]}
+            view_by_id = {v["view_id"]: v for v in views}
+            n_regular = len(negatives)
+            for m in mined:
+                negatives.append((m["kind"], r, by_id[m["state_id"]], view_by_id[m["view_id"]]))
+                diff.append([m["outline_iou"], m["line_f1"], m["chamfer"]])
             pe, ps = pos["stats"]
             rows = []
-            n_hard = 0
-            for j, (kind, rec, s) in enumerate(negatives):
+            n_hard = [0, 0]  # among the K, among the mined
+            n_subtle = n_ambiguous = 0
+            for j, ((kind, rec, s, v), d) in enumerate(zip(negatives, diff, strict=True)):
                 e, sp = s["stats"]
                 full = kind == "other_furniture" or s["n_placed"] == rec["n_parts"]
                 hard = bool(full and abs(e / pe - 1) <= tol and abs(sp / ps - 1) <= tol)
-                n_hard += hard
-                v = views[int(rng.integers(len(views)))]
+                n_hard[j >= n_regular] += hard
+                subtle = bool(d is not None and tiers.subtle(d[0], d[1]))
+                ambiguous = bool(d is not None and tiers.ambiguous(d[1]))
+                n_subtle += subtle
+                n_ambiguous += ambiguous
                 rows.append(
-                    (
-                        f"{split}-{fid}-n{j:05d}",
-                        v,
-                        s["state_id"],
-                        rec["furniture_id"],
-                        0,
-                        kind,
-                        hard,
-                    )
+                    (f"{split}-{fid}-n{j:05d}", v, s["state_id"], rec["furniture_id"], 0, kind,
+                     hard, d, subtle, ambiguous, j >= n_regular)
                 )
             order = rng.permutation(len(views))
             for j in range(len(negatives)):
                 v = views[int(order[j % len(views)])]
+                # hard positives: the first of the K's and the first of the mined ones,
+                # so the K's pairs are the same whether or not anything is mined
+                hard = j < n_hard[0] if j < n_regular else j - n_regular < n_hard[1]
                 rows.append(
-                    (f"{split}-{fid}-p{j:05d}", v, pos["state_id"], fid, 1, "positive", j < n_hard)
+                    (f"{split}-{fid}-p{j:05d}", v, pos["state_id"], fid, 1, "positive", hard,
+                     None, j < n_subtle, j < n_ambiguous, False)
                 )
-            for pid, v, sid, sfid, label, kind, hard in rows:
+            for pid, v, sid, sfid, label, kind, hard, d, subtle, ambiguous, was_mined in rows:
                 pairs.append(
                     {
                         "pair_id": pid,
@@ -426,9 +528,31 @@ def make_pairs(cfg: VersionConfig, records: list[dict]) -> list[dict]:
                         "label": label,
                         "negative_kind": kind,
                         "hard": hard,
+                        "outline_iou": None if d is None else d[0],
+                        "line_f1": None if d is None else d[1],
+                        "chamfer": None if d is None else d[2],
+                        "subtle": subtle,
+                        "ambiguous": ambiguous,
+                        "mined": was_mined,
                     }
                 )
     return sorted(pairs, key=lambda p: p["pair_id"])
+
+
+def _other_difficulty(drawings, other: dict, view_at: dict, view: dict, ref_cloud) -> list | None:
+    """``[outline_iou, line_f1, chamfer]`` of another furniture's complete state at
+    ``view``'s azimuth (its own view there), or ``None`` if it has no view there."""
+    from builder import difficulty
+
+    if drawings is None:
+        return None
+    ov = view_at[other["furniture_id"]].get(view["azimuth"])
+    if ov is None:
+        return None
+    o, lf = difficulty.compare(drawings.get(ov["path"]), drawings.get(view["path"]))
+    oc = (other.get("difficulty") or {}).get("chamfer_cloud")
+    c = difficulty.chamfer(np.asarray(oc), np.asarray(ref_cloud)) if oc and ref_cloud else None
+    return [o, lf, c]
 
 
 def _split_quota(k: int, sizes: dict[str, int]) -> dict[str, int]:
@@ -507,7 +631,7 @@ def finalize(cfg: VersionConfig, root: Path, records: list[dict]) -> dict:
                     "path": v["path"],
                 }
             )
-    pairs = make_pairs(cfg, ok)
+    pairs = make_pairs(cfg, ok, root)
     _write_table(root, "furniture", sorted(furniture_rows, key=lambda x: x["furniture_id"]))
     _write_table(root, "states", sorted(state_rows, key=lambda x: x["state_id"]))
     _write_table(root, "views", sorted(view_rows, key=lambda x: x["view_id"]))
@@ -522,6 +646,13 @@ def finalize(cfg: VersionConfig, root: Path, records: list[dict]) -> dict:
             "views": sum(len(r["views"]) for r in rs),
             "pairs": sum(1 for p in pairs if p["split"] == split),
             "hard_pairs": sum(1 for p in pairs if p["split"] == split and p["hard"]),
+            "subtle_negatives": sum(
+                1 for p in pairs if p["split"] == split and p["subtle"] and not p["label"]
+            ),
+            "ambiguous_negatives": sum(
+                1 for p in pairs if p["split"] == split and p["ambiguous"] and not p["label"]
+            ),
+            "mined_negatives": sum(1 for p in pairs if p["split"] == split and p["mined"]),
         }
     kinds = dict.fromkeys(schema.KINDS, 0)
     families = dict.fromkeys(schema.ERROR_FAMILIES, 0)

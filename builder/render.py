@@ -112,6 +112,84 @@ def _clean_mesh(vertices: np.ndarray, faces: np.ndarray, name: str, index: int):
     return mesh
 
 
+def _prepare_part(vertices, faces, name: str, index: int, cos_crease: float):
+    """One part's cleaned mesh and candidate edges (``None`` without faces).
+
+    Returns ``(vertices, faces, face_normals, edge_vertices, f0, f1, kind, closed)``.
+    """
+    m = _clean_mesh(vertices, faces, name, index)
+    if len(m.faces) == 0:
+        return None
+    closed = bool(m.is_watertight and m.is_winding_consistent)
+    if closed and m.volume < 0:  # inside-out (e.g. a mirroring pose): face outwards
+        m.invert()
+    fn = np.asarray(m.face_normals, dtype=np.float64)
+    edges = np.asarray(m.edges_sorted)
+    edge_face = np.asarray(m.edges_face)
+    # one int64 key per undirected edge: a 1-D unique is much faster than axis=0
+    keys = edges[:, 0].astype(np.int64) * len(m.vertices) + edges[:, 1]
+    _, first, counts = np.unique(keys, return_index=True, return_counts=True)
+    # manifold edges: exactly two faces; decide crease vs smooth from the normals
+    adj = np.asarray(m.face_adjacency, dtype=np.int64).reshape(-1, 2)
+    adj_e = np.asarray(m.face_adjacency_edges, dtype=np.int64).reshape(-1, 2)
+    cosang = np.einsum("ij,ij->i", fn[adj[:, 0]], fn[adj[:, 1]])
+    kind = np.where(cosang < cos_crease, _CREASE, _SMOOTH)
+    one = first[counts == 1]
+    many = first[counts >= 3]
+    ev = np.concatenate([adj_e, edges[one], edges[many]])
+    f0 = np.concatenate([adj[:, 0], edge_face[one], edge_face[many]])
+    f1 = np.concatenate([adj[:, 1], edge_face[one], edge_face[many]])
+    k = np.concatenate([kind, np.full(len(one), _BOUNDARY), np.full(len(many), _NONMANIFOLD)])
+    # a list: LineRenderer.posed appends the part's own Embree scene when first needed
+    return [
+        np.asarray(m.vertices, dtype=np.float64),
+        np.asarray(m.faces, dtype=np.int64),
+        fn,
+        ev,
+        f0,
+        f1,
+        k,
+        closed,
+    ]
+
+
+class _Prepared(list):
+    """Prepared parts (:meth:`LineRenderer.prepare`) with the static arrays of each set
+    of parts drawn so far (many states place the same parts)."""
+
+    def __init__(self, items):
+        super().__init__(items)
+        self.static: dict[tuple, dict] = {}
+
+
+class _PartsScene:
+    """Occlusion by several part scenes, each in its own frame (``run`` as Embree's)."""
+
+    def __init__(self, scenes: list):
+        self.scenes = scenes  # (EmbreeScene in the part's frame, inverse of its transform)
+
+    def run(self, origins, dirs, dists, query):
+        # the ray o + t d maps to o' + t d' in a part's frame: t, and so tfar, is unchanged
+        o = np.asarray(origins, dtype=np.float64)
+        d = np.asarray(dirs, dtype=np.float64)
+        hit = np.full(len(o), -1, dtype=np.int64)
+        todo = np.arange(len(o))
+        for scene, inv in self.scenes:
+            if not len(todo):
+                break
+            lo = o[todo] @ inv[:3, :3].T + inv[:3, 3]
+            ld = d[todo] @ inv[:3, :3].T
+            got = np.asarray(scene.run(
+                np.ascontiguousarray(lo, dtype=np.float32),
+                np.ascontiguousarray(ld, dtype=np.float32),
+                dists=np.ascontiguousarray(np.asarray(dists)[todo], dtype=np.float32),
+                query=query,
+            ))
+            hit[todo[got >= 0]] = 0
+            todo = todo[got < 0]
+        return hit
+
+
 class LineRenderer:
     """Line drawings of one fixed scene from any camera.
 
@@ -147,39 +225,120 @@ class LineRenderer:
         self.style.check()
         self.name = name
         cos_crease = math.cos(math.radians(self.style.crease_deg))
+        prepared = [_prepare_part(v, f, name, i, cos_crease) for i, (v, f) in enumerate(meshes)]
+        self._setup([p for p in prepared if p is not None])
 
-        verts, faces, normals = [], [], []
+    @classmethod
+    def prepare(
+        cls, meshes: Sequence[tuple[np.ndarray, np.ndarray]], name: str = "scene", **style
+    ) -> list:
+        """Per-part edge analysis, done once, for :meth:`posed` scenes of the same parts.
+
+        Returns
+        -------
+        prepared : list
+            One opaque entry per mesh (``None`` for a mesh without faces).
+        """
+        st = LineStyle(**style)
+        st.check()
+        cos_crease = math.cos(math.radians(st.crease_deg))
+        return _Prepared(
+            _prepare_part(v, f, name, i, cos_crease) for i, (v, f) in enumerate(meshes)
+        )
+
+    @classmethod
+    def posed(
+        cls, prepared: Sequence, transforms: Mapping[int, np.ndarray], name: str = "scene",
+        **style,
+    ) -> LineRenderer:
+        """The scene of prepared parts moved by ``transforms`` (part index -> (4, 4) float64).
+
+        Draws what ``LineRenderer([(T @ v, f) for each part])`` draws, without redoing
+        each part's mesh cleaning and edge analysis: a state of a furniture costs an
+        Embree scene build instead of a full construction.
+        """
+        self = cls.__new__(cls)
+        try:
+            self.style = LineStyle(**style)
+        except TypeError as exc:
+            raise ConfigError(f"unknown style option: {exc}") from None
+        self.style.check()
+        self.name = name
+        parts = []
+        for i in sorted(transforms):
+            p = prepared[int(i)]
+            if p is None:
+                continue
+            t = np.asarray(transforms[i], dtype=np.float64)
+            m3 = t[:3, :3]
+            v = p[0] @ m3.T + t[:3, 3]
+            # outward normals map by the inverse transpose (mirroring poses included)
+            n = p[2] @ np.linalg.inv(m3)
+            n /= np.maximum(np.linalg.norm(n, axis=1), 1e-300)[:, None]
+            parts.append((v, p[1], n, *p[3:8]))
+        key = tuple(int(i) for i in sorted(transforms) if prepared[int(i)] is not None)
+        static = getattr(prepared, "static", None)
+        if static is not None and key not in static:
+            static[key] = self._static(parts)
+        self._setup(parts, scene=False, static=static[key] if static is not None else None)
+        if self.n_faces:
+            # one Embree scene per part in its own frame, built once per part and shared by
+            # every state: a ray is occluded when any placed part occludes it. Building a
+            # scene costs ~1.7 us per triangle, more than the extra queries.
+            self._part_scenes = []
+            for i in sorted(transforms):
+                p = prepared[int(i)]
+                if p is None:
+                    continue
+                if len(p) == 8:
+                    p.append(self._embree(p[0][p[1]]))
+                t = np.asarray(transforms[i], dtype=np.float64)
+                self._part_scenes.append((p[8], np.linalg.inv(t)))
+            self._scene = _PartsScene(self._part_scenes)
+        return self
+
+    def _setup(self, parts: list, scene: bool = True, static: dict | None = None) -> None:
+        """Scene arrays from prepared parts (already in the scene's frame).
+
+        ``static``: the pose-independent arrays of the same parts (:meth:`_static`),
+        when known: a posed state then only transforms vertices and normals.
+        """
+        if static is None:
+            static = self._static(parts)
+        self.n_faces = static["n_faces"]
+        if self.n_faces == 0:
+            self.vertices = np.zeros((0, 3))
+            self.faces = np.zeros((0, 3), dtype=np.int64)
+            self._scene = None
+            self._edges = np.zeros((0, 2), dtype=np.int64)
+            return
+        self.vertices = np.concatenate([p[0] for p in parts])
+        self.faces = static["faces"]
+        self._normals = np.concatenate([p[2] for p in parts])
+        self._offset = np.einsum("ij,ij->i", self._normals, self.vertices[self.faces[:, 0]])
+        self._n_smooth = static["n_smooth"]
+        self._edges = static["edges"]
+        self._f0 = static["f0"]
+        self._f1 = static["f1"]
+        self._kind = static["kind"]
+        self._open = static["open"]
+        self._a = self.vertices[self._edges[:, 0]]
+        self._b = self.vertices[self._edges[:, 1]]
+        self._c = self.vertices[static["opp"]]
+        self._feature_size = self._component_sizes(static["components"])
+        self._scene = self._embree(self.vertices[self.faces]) if scene else None
+        extent = float(np.ptp(self.vertices, axis=0).max()) if len(self.vertices) else 1.0
+        self._extent = max(extent, 1e-300)
+
+    @staticmethod
+    def _static(parts: list) -> dict:
+        """The pose-independent arrays of a scene of prepared parts: faces, candidate
+        edges sorted by kind, opposite vertices and feature-edge components."""
+        faces = []
         e_verts, e_f0, e_f1, e_kind, e_open = [], [], [], [], []
         v_off = f_off = 0
-        for i, (v, f) in enumerate(meshes):
-            m = _clean_mesh(v, f, name, i)
-            if len(m.faces) == 0:
-                continue
-            closed = bool(m.is_watertight and m.is_winding_consistent)
-            if closed and m.volume < 0:  # inside-out (e.g. a mirroring pose): face outwards
-                m.invert()
-            fn = np.asarray(m.face_normals, dtype=np.float64)
-            edges = np.asarray(m.edges_sorted)
-            edge_face = np.asarray(m.edges_face)
-            # one int64 key per undirected edge: a 1-D unique is much faster than axis=0
-            keys = edges[:, 0].astype(np.int64) * len(m.vertices) + edges[:, 1]
-            _, first, counts = np.unique(keys, return_index=True, return_counts=True)
-            # manifold edges: exactly two faces; decide crease vs smooth from the normals
-            adj = np.asarray(m.face_adjacency, dtype=np.int64).reshape(-1, 2)
-            adj_e = np.asarray(m.face_adjacency_edges, dtype=np.int64).reshape(-1, 2)
-            cosang = np.einsum("ij,ij->i", fn[adj[:, 0]], fn[adj[:, 1]])
-            kind = np.where(cosang < cos_crease, _CREASE, _SMOOTH)
-            one = first[counts == 1]
-            many = first[counts >= 3]
-            ev = np.concatenate([adj_e, edges[one], edges[many]])
-            f0 = np.concatenate([adj[:, 0], edge_face[one], edge_face[many]])
-            f1 = np.concatenate([adj[:, 1], edge_face[one], edge_face[many]])
-            k = np.concatenate(
-                [kind, np.full(len(one), _BOUNDARY), np.full(len(many), _NONMANIFOLD)]
-            )
-            verts.append(np.asarray(m.vertices, dtype=np.float64))
-            faces.append(np.asarray(m.faces, dtype=np.int64) + v_off)
-            normals.append(fn)
+        for v, f, _, ev, f0, f1, k, closed in (p[:8] for p in parts):
+            faces.append(f + v_off)
             e_verts.append(ev + v_off)
             e_f0.append(f0 + f_off)
             e_f1.append(f1 + f_off)
@@ -187,62 +346,61 @@ class LineRenderer:
             # an open (or inconsistently wound) part can show its back faces: never cull
             # its creases by facing
             e_open.append(np.full(len(ev), not closed))
-            v_off += len(m.vertices)
-            f_off += len(m.faces)
-
-        self.n_faces = f_off
+            v_off += len(v)
+            f_off += len(f)
         if f_off == 0:
-            self.vertices = np.zeros((0, 3))
-            self.faces = np.zeros((0, 3), dtype=np.int64)
-            self._scene = None
-            self._edges = np.zeros((0, 2), dtype=np.int64)
-            return
-        self.vertices = np.concatenate(verts)
-        self.faces = np.concatenate(faces)
-        self._normals = np.concatenate(normals)
-        self._offset = np.einsum("ij,ij->i", self._normals, self.vertices[self.faces[:, 0]])
+            return {"n_faces": 0}
+        faces = np.concatenate(faces)
         kind = np.concatenate(e_kind)
         # keep only edges that can ever be drawn, sorted by kind for cheap per-view masks
         keep = np.flatnonzero(kind != _SMOOTH)
         smooth = np.flatnonzero(kind == _SMOOTH)
         order = np.concatenate([smooth, keep])
-        self._n_smooth = len(smooth)
-        self._edges = np.concatenate(e_verts)[order]
-        self._f0 = np.concatenate(e_f0)[order]
-        self._f1 = np.concatenate(e_f1)[order]
-        self._kind = kind[order]
-        self._open = np.concatenate(e_open)[order]
-        self._a = self.vertices[self._edges[:, 0]]
-        self._b = self.vertices[self._edges[:, 1]]
+        edges = np.concatenate(e_verts)[order]
+        f0 = np.concatenate(e_f0)[order]
         # the vertex of f0 opposite the edge tells which side of the edge the surface lies on
-        tri = self.faces[self._f0]
-        opp = np.where((tri != self._edges[:, :1]) & (tri != self._edges[:, 1:]), tri, -1).max(
-            axis=1
-        )
-        self._c = self.vertices[opp]
-        self._feature_size = self._component_sizes(self._edges[self._n_smooth :])
-        self._scene = self._embree(self.vertices[self.faces])
-        extent = float(np.ptp(self.vertices, axis=0).max()) if len(self.vertices) else 1.0
-        self._extent = max(extent, 1e-300)
+        tri = faces[f0]
+        opp = np.where((tri != edges[:, :1]) & (tri != edges[:, 1:]), tri, -1).max(axis=1)
+        return {
+            "n_faces": f_off,
+            "faces": faces,
+            "n_smooth": len(smooth),
+            "edges": edges,
+            "f0": f0,
+            "f1": np.concatenate(e_f1)[order],
+            "kind": kind[order],
+            "open": np.concatenate(e_open)[order],
+            "opp": opp,
+            "components": LineRenderer._components(edges[len(smooth) :]),
+        }
 
-    def _component_sizes(self, edges: np.ndarray) -> np.ndarray:
-        """``(len(edges),) float64``: bounding-box diagonal of each edge's connected set."""
+    @staticmethod
+    def _components(edges: np.ndarray) -> tuple | None:
+        """Connected sets of feature edges: ``(nodes sorted by set, set starts, set of
+        each edge)``, for :meth:`_component_sizes`."""
         from scipy.sparse import coo_matrix
         from scipy.sparse.csgraph import connected_components
 
         if len(edges) == 0:
-            return np.zeros(0)
+            return None
         nodes, inv = np.unique(edges, return_inverse=True)
         inv = inv.reshape(-1, 2)
         g = coo_matrix((np.ones(len(inv)), (inv[:, 0], inv[:, 1])), shape=(len(nodes),) * 2)
-        n_comp, label = connected_components(g, directed=False)
+        _, label = connected_components(g, directed=False)
+        by_set = np.argsort(label, kind="stable")
+        starts = np.flatnonzero(np.r_[True, np.diff(label[by_set]) != 0])
+        return nodes[by_set], starts, label[inv[:, 0]]
+
+    def _component_sizes(self, components: tuple | None) -> np.ndarray:
+        """``(n feature edges,) float64``: bounding-box diagonal of each edge's connected set."""
+        if components is None:
+            return np.zeros(0)
+        nodes, starts, edge_set = components
         p = self.vertices[nodes]
-        lo = np.full((n_comp, 3), np.inf)
-        hi = np.full((n_comp, 3), -np.inf)
-        np.minimum.at(lo, label, p)
-        np.maximum.at(hi, label, p)
+        lo = np.minimum.reduceat(p, starts, axis=0)
+        hi = np.maximum.reduceat(p, starts, axis=0)
         diag = np.linalg.norm(hi - lo, axis=1)
-        return diag[label[inv[:, 0]]]
+        return diag[edge_set]
 
     @staticmethod
     def _embree(triangles: np.ndarray):

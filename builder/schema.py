@@ -100,6 +100,14 @@ PAIRS = pa.schema(
         ("label", pa.int8()),
         ("negative_kind", pa.string()),  # PAIR_KINDS
         ("hard", pa.bool_()),  # member of the hard tier
+        # difficulty of a negative (null for positives; builder.difficulty): the
+        # negative state's own drawing at the pair's azimuth vs the positive's
+        ("outline_iou", pa.float32()),  # IoU of the filled outer contours
+        ("line_f1", pa.float32()),  # F1 of line pixels matched within 2 px
+        ("chamfer", pa.float32()),  # cloud vs complete cloud, / complete bbox diagonal
+        ("subtle", pa.bool_()),  # subtle tier: outline_iou >= 0.9 and line_f1 <= 0.9
+        ("ambiguous", pa.bool_()),  # ambiguous tier: line_f1 >= 0.98
+        ("mined", pa.bool_()),  # a negative mined for the subtle tier (beyond the quota)
     ]
 )
 

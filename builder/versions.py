@@ -11,6 +11,7 @@ import dataclasses
 from dataclasses import dataclass, field
 
 from builder.assembly import EnumerationConfig
+from builder.difficulty import Tiers
 from builder.errors import ConfigError, UnknownNameError
 
 
@@ -42,6 +43,16 @@ class VersionConfig:
         default_factory=lambda: {"train": 1000, "val": 250, "test": 250}
     )
     hard_stat_tolerance: float = 0.15  # hard tier: extent and spread within this ratio
+    #: tiers by difficulty (builder.difficulty); None: no difficulty columns (1.0.0)
+    tiers: Tiers | None = field(default_factory=Tiers)
+    #: subtle negatives mined per drawn furniture beyond the pairs above (+ as many positives)
+    mined_subtle_per_furniture: dict = field(
+        default_factory=lambda: {"train": 50, "val": 50, "test": 150}
+    )
+    #: mining effort per drawn furniture: states tried per subtle negative wanted, random
+    #: views tried per state
+    mine_candidates_per_subtle: int = 4
+    mine_azimuths_per_state: int = 4
     notes: tuple[str, ...] = ()
     profile: str = ""
 
@@ -103,6 +114,30 @@ V1_0_0 = VersionConfig(
         "Furniture variants were chosen by matching the part counts given in the thesis.",
         "The thesis' Tables 4.2 and 4.4 disagree on some splits; Table 4.2 is followed.",
     ),
+    tiers=None,
+    mined_subtle_per_furniture={"train": 0, "val": 0, "test": 0},
+)
+
+_TIERS_NOTE = (
+    "Pairs carry their difficulty, measured from the meshes: outline_iou and line_f1 of "
+    "the negative state's own drawing at the pair's azimuth vs the positive's, and the "
+    "chamfer distance of the clouds; tiers subtle (outline_iou >= 0.9, line_f1 <= 0.9) "
+    "and ambiguous (line_f1 >= 0.98) are flags. Subtle negatives are mined on purpose "
+    "from every enumerated state (the capped-out ones included) over several azimuths "
+    "and added, with as many positives, after the existing pairs; mined states not kept "
+    "by the cap are added to the states (point clouds, USD) after the existing ones."
+)
+
+V1_1_0 = dataclasses.replace(
+    V1_0_0,
+    version="1.1.0",
+    release_date="2026-12-15",
+    release_notes=(
+        "Difficulty tiers. " + _TIERS_NOTE + " Existing states and pairs of 1.0.0 are "
+        "unchanged (same ids, views, labels, kinds, hard flags): MINOR version."
+    ),
+    tiers=Tiers(),
+    mined_subtle_per_furniture={"train": 50, "val": 50, "test": 150},
 )
 
 PROCEDURAL_PER_CLASS = 100
@@ -146,12 +181,31 @@ def _v2() -> VersionConfig:
         view_step=10,
         enumeration_procedural=light,
         pairs_per_furniture={"train": 100, "val": 50, "test": 50},
+        tiers=None,
+        mined_subtle_per_furniture={"train": 0, "val": 0, "test": 0},
         notes=V1_0_0.notes
         + ("Procedural furniture are generated from the version seed; no download needed.",),
     )
 
 
-VERSIONS: dict[str, VersionConfig] = {v.version: v for v in (V1_0_0, _v2())}
+def _v2_1() -> VersionConfig:
+    v2 = _v2()
+    return dataclasses.replace(
+        v2,
+        version="2.1.0",
+        release_date="2026-12-15",
+        release_notes=(
+            "Difficulty tiers, as in 1.1.0. " + _TIERS_NOTE + " Existing states and pairs "
+            "of 2.0.0 are unchanged: MINOR version."
+        ),
+        tiers=Tiers(),
+        mined_subtle_per_furniture={"train": 10, "val": 20, "test": 40},
+    )
+
+
+VERSIONS: dict[str, VersionConfig] = {
+    v.version: v for v in (V1_0_0, V1_1_0, _v2(), _v2_1())
+}
 
 #: Small builds for tests and quick looks, per major version.
 PROFILES = {
@@ -167,6 +221,7 @@ PROFILES = {
             "cap": 40,
             "view_step": 30,
             "pairs": {"train": 40, "val": 20, "test": 20},
+            "mined": {"train": 10, "val": 10, "test": 20},
         },
         # generated furniture only: builds with no assets at all
         2: {
@@ -178,6 +233,7 @@ PROFILES = {
             "cap": 20,
             "view_step": 30,
             "pairs": {"train": 20, "val": 10, "test": 10},
+            "mined": {"train": 5, "val": 5, "test": 10},
         },
     },
     # every generated furniture of the version, no IKEA assets needed
@@ -228,5 +284,9 @@ def resolve(version: str | int, profile: str | None = None) -> VersionConfig:
         enumeration=enum,
         enumeration_procedural=enum_proc,
         pairs_per_furniture=p["pairs"],
+        # a version without tiers mines nothing, whatever the profile
+        mined_subtle_per_furniture={
+            k: (v if cfg.tiers is not None else 0) for k, v in p["mined"].items()
+        },
         profile=profile,
     )

@@ -1,0 +1,323 @@
+"""How hard a negative pair is, measured from the meshes: outline IoU, line F1, chamfer.
+
+For a negative pair (drawing of furniture F at azimuth ``a``, cloud of state S):
+
+``outline_iou``
+    IoU of the filled outer contours of S's own line drawing at ``a`` and of F's
+    drawing at ``a`` (the positive's): what a silhouette comparison can see.
+``line_f1``
+    F1 of the two drawings' line pixels, a pixel matching when the other drawing has
+    a line pixel within :data:`TOL_PX` (precision over S's lines, recall over F's,
+    by distance transforms): what the lines can see.
+``chamfer``
+    Symmetric mean nearest-neighbour distance between S's cloud and F's complete
+    cloud (:data:`CHAMFER_POINTS` of each), relative to the complete cloud's
+    bounding-box diagonal.
+
+Tiers (thresholds in :class:`builder.versions.VersionConfig`): ``subtle`` negatives
+have ``outline_iou >= subtle_outline_iou`` and ``line_f1 <= subtle_line_f1`` (the
+outline can't see the difference, the lines can); ``ambiguous`` ones have
+``line_f1 >= ambiguous_line_f1`` (the drawing at that azimuth can't see it).
+
+:class:`Miner` finds subtle negatives on purpose among all enumerated states, the
+ones the cap dropped included: a cheap outline test at :data:`CHEAP_RES` px
+(projected triangles, filled) picks candidates, and only those get a full drawing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from builder import camera
+
+#: Grey level below which a pixel is ink (the drawings are antialiased).
+INK = 200
+#: Line pixels within this distance (pixels) match.
+TOL_PX = 2.0
+#: Points of each cloud used for the chamfer distance (a uniform subset: they are random).
+CHAMFER_POINTS = 512
+#: Resolution of the cheap outline test of the miner.
+CHEAP_RES = 64
+#: A candidate goes on to the full drawing when its cheap outline IoU reaches the
+#: subtle threshold minus this (the cheap mask is only an estimate of the drawing's).
+CHEAP_SLACK = 0.04
+
+_CLOSE = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))
+
+
+def line_mask(image: np.ndarray) -> np.ndarray:
+    """``(s, s) bool`` line pixels of a drawing ``(s, s) uint8``."""
+    return np.asarray(image) < INK
+
+
+def fill_outer(mask: np.ndarray) -> np.ndarray:
+    """``(s, s) bool``: the outer contours of a mask, filled (holes included)."""
+    m = np.ascontiguousarray(mask, dtype=np.uint8) * 255
+    contours, _ = cv2.findContours(m, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    out = np.zeros_like(m)
+    cv2.drawContours(out, contours, -1, 255, thickness=cv2.FILLED)
+    return out > 0
+
+
+def outline_mask(image: np.ndarray) -> np.ndarray:
+    """``(s, s) bool``: a drawing's filled outer contours (lines closed by 3 px first,
+    as :mod:`baselines.silhouette` does, so antialiasing gaps don't open the outline)."""
+    lines = line_mask(image).astype(np.uint8) * 255
+    return fill_outer(cv2.morphologyEx(lines, cv2.MORPH_CLOSE, _CLOSE))
+
+
+def iou(a: np.ndarray, b: np.ndarray) -> float:
+    union = int(np.count_nonzero(a | b))
+    return float(np.count_nonzero(a & b) / union) if union else 1.0
+
+
+def _dist(lines: np.ndarray) -> np.ndarray:
+    """``(s, s) float32``: distance (px) of every pixel to the nearest line pixel."""
+    return cv2.distanceTransform((~lines).astype(np.uint8), cv2.DIST_L2, 3)
+
+
+@dataclass
+class Drawing:
+    """A drawing's masks, computed once: ``lines``, ``outline`` (bool) and ``dist``."""
+
+    lines: np.ndarray
+    outline: np.ndarray
+    dist: np.ndarray
+
+    @classmethod
+    def of(cls, image: np.ndarray) -> Drawing:
+        lines = line_mask(image)
+        return cls(lines, outline_mask(image), _dist(lines))
+
+
+def line_f1_masks(a: Drawing, b: Drawing, tol: float = TOL_PX) -> float:
+    """F1 of ``a``'s lines against ``b``'s (symmetric); 1.0 when both are empty."""
+    na, nb = int(a.lines.sum()), int(b.lines.sum())
+    if na == 0 and nb == 0:
+        return 1.0
+    if na == 0 or nb == 0:
+        return 0.0
+    precision = float((b.dist[a.lines] <= tol).mean())
+    recall = float((a.dist[b.lines] <= tol).mean())
+    return 0.0 if precision + recall == 0 else 2 * precision * recall / (precision + recall)
+
+
+def compare(negative: np.ndarray | Drawing, positive: np.ndarray | Drawing) -> tuple[float, float]:
+    """``(outline_iou, line_f1)`` of two drawings (images ``(s, s) uint8`` or :class:`Drawing`)."""
+    a = negative if isinstance(negative, Drawing) else Drawing.of(negative)
+    b = positive if isinstance(positive, Drawing) else Drawing.of(positive)
+    return iou(a.outline, b.outline), line_f1_masks(a, b)
+
+
+def outline_iou(negative: np.ndarray, positive: np.ndarray) -> float:
+    """IoU of two drawings' filled outer contours."""
+    return compare(negative, positive)[0]
+
+
+def line_f1(negative: np.ndarray, positive: np.ndarray) -> float:
+    """F1 of two drawings' line pixels matched within :data:`TOL_PX`."""
+    return compare(negative, positive)[1]
+
+
+def chamfer(points: np.ndarray, reference: np.ndarray) -> float:
+    """Symmetric mean nearest-neighbour distance, relative to ``reference``'s bbox diagonal.
+
+    Parameters
+    ----------
+    points, reference : (n, 3) float
+        Clouds; the first :data:`CHAMFER_POINTS` of each are used.
+    """
+    from scipy.spatial import cKDTree
+
+    p = np.asarray(points, dtype=np.float64)[:CHAMFER_POINTS]
+    q = np.asarray(reference, dtype=np.float64)[:CHAMFER_POINTS]
+    size = float(np.linalg.norm(q.max(axis=0) - q.min(axis=0))) or 1.0
+    d_pq = cKDTree(q).query(p)[0].mean()
+    d_qp = cKDTree(p).query(q)[0].mean()
+    return float((d_pq + d_qp) / 2.0 / size)
+
+
+@dataclass(frozen=True)
+class Tiers:
+    """Tier thresholds (a version freezes them)."""
+
+    subtle_outline_iou: float = 0.9
+    subtle_line_f1: float = 0.9
+    ambiguous_line_f1: float = 0.98
+
+    def subtle(self, outline_iou: float, line_f1: float) -> bool:
+        return bool(outline_iou >= self.subtle_outline_iou and line_f1 <= self.subtle_line_f1)
+
+    def ambiguous(self, line_f1: float) -> bool:
+        return bool(line_f1 >= self.ambiguous_line_f1)
+
+
+# ---------------------------------------------------------------- drawing states
+class StateDrawer:
+    """Line drawings and cheap outlines of any state of one furniture.
+
+    The parts' edge analysis is done once (:meth:`builder.render.LineRenderer.prepare`);
+    a state then costs an Embree scene build and its views.
+    """
+
+    def __init__(self, furniture, size: int = camera.SIZE):
+        from builder import render
+
+        self.f = furniture
+        self.size = int(size)
+        self._render = render
+        self._prepared = render.LineRenderer.prepare(
+            [(p.vertices, p.faces) for p in furniture.parts], furniture.id
+        )
+        self._cams = {}
+
+    def _cam(self, az: float, size: int) -> camera.Camera:
+        key = (float(az), int(size))
+        if key not in self._cams:
+            self._cams[key] = camera.Camera(float(az), size=int(size))
+        return self._cams[key]
+
+    def _transforms(self, poses: dict) -> dict:
+        norm = self.f.normalization
+        return {i: norm @ np.asarray(p, dtype=np.float64) for i, p in poses.items()}
+
+    def renderer(self, poses: dict):
+        """A :class:`~builder.render.LineRenderer` of the state (part index -> pose)."""
+        return self._render.LineRenderer.posed(self._prepared, self._transforms(poses), self.f.id)
+
+    def cheap_outline(self, poses: dict, azimuth: float, res: int = CHEAP_RES) -> np.ndarray:
+        """``(res, res) bool``: the union of the parts' projected convex hulls, filled.
+
+        An estimate of the drawing's filled outline (parts are mostly convex), a few
+        microseconds per part.
+        """
+        cam = self._cam(azimuth, res)
+        img = np.zeros((res, res), np.uint8)
+        for i, t in self._transforms(poses).items():
+            v = self._hull_points(int(i)) @ t[:3, :3].T + t[:3, 3]
+            uv, _ = cam.project(v)
+            hull = cv2.convexHull(np.rint((uv - 0.5) * 16).astype(np.int32))
+            cv2.fillConvexPoly(img, hull, 255, lineType=cv2.LINE_8, shift=4)
+        return fill_outer(img > 0)
+
+    def _hull_points(self, i: int) -> np.ndarray:
+        """``(k, 3) float64``: the vertices of part ``i``'s convex hull (cached)."""
+        if not hasattr(self, "_hulls"):
+            self._hulls = {}
+        if i not in self._hulls:
+            from scipy.spatial import ConvexHull, QhullError
+
+            v = np.asarray(self.f.parts[i].vertices, dtype=np.float64)
+            try:
+                self._hulls[i] = v[ConvexHull(v).vertices]
+            except (QhullError, ValueError):  # flat or tiny part: all its vertices
+                self._hulls[i] = v
+        return self._hulls[i]
+
+
+# ------------------------------------------------------------------------ mining
+@dataclass
+class Mined:
+    """A mined subtle negative: a state (``node`` index into the pool) at a view."""
+
+    pool_index: int
+    view_index: int
+    outline_iou: float
+    line_f1: float
+
+
+def stratum(summary) -> tuple:
+    """Mining strata: incomplete states, and misassembled ones by error family."""
+    if summary.kind == "incomplete":
+        return ("incomplete", "")
+    return ("misassembled", summary.errors[0] if summary.errors else "")
+
+
+def mine_subtle(
+    drawer: StateDrawer,
+    pool: list,
+    to_poses,
+    views: list[float],
+    reference: dict,
+    cheap_reference: dict,
+    *,
+    quota: int,
+    tiers: Tiers,
+    rng: np.random.Generator,
+    max_candidates: int,
+    azimuths_per_state: int,
+    views_per_state: int = 2,
+) -> list[Mined]:
+    """Up to ``quota`` subtle (state, view) negatives, spread evenly over :func:`stratum`.
+
+    Parameters
+    ----------
+    pool : list of summaries (``kind``, ``errors``)
+        Every enumerated negative state.
+    to_poses : callable
+        ``to_poses(pool_index) -> {part: (4, 4) pose}``.
+    views : list of float
+        The drawn furniture's view azimuths (a mined pair shows one of them).
+    reference, cheap_reference : dict
+        View index -> :class:`Drawing` of the complete state / its cheap outline.
+    max_candidates : int
+        States tried at most (each at ``azimuths_per_state`` random views, at most
+        ``views_per_state`` of them kept).
+    """
+    if quota <= 0 or not pool or not views:
+        return []
+    strata: dict[tuple, list[int]] = {}
+    for i, s in enumerate(pool):
+        strata.setdefault(stratum(s), []).append(i)
+    keys = sorted(strata)
+    # each stratum in a random order; round-robin over strata, so families share the quota
+    # near-complete states first (a state missing many parts never keeps the outline),
+    # random within; popped from the end
+    queues = {}
+    for k in keys:
+        idx = np.asarray(strata[k])
+        missing = np.array([-pool[i].n_placed for i in idx])
+        queues[k] = list(idx[np.lexsort((rng.random(len(idx)), missing))][::-1])
+    share = {k: -(-quota // len(keys)) for k in keys}
+    found: list[Mined] = []
+    got = dict.fromkeys(keys, 0)
+    tried = 0
+    cheap_min = tiers.subtle_outline_iou - CHEAP_SLACK
+    while len(found) < quota and tried < max_candidates:
+        active = [k for k in keys if queues[k] and got[k] < share[k]]
+        if not active:
+            # every stratum at its share or empty: let the others take the rest
+            active = [k for k in keys if queues[k]]
+            if not active:
+                break
+            for k in active:
+                share[k] = quota
+        for k in active:
+            if len(found) >= quota or tried >= max_candidates:
+                break
+            idx = int(queues[k].pop())
+            tried += 1
+            poses = to_poses(idx)
+            n_az = min(azimuths_per_state, len(views))
+            picks = rng.choice(len(views), size=n_az, replace=False)
+            cheap = [(iou(drawer.cheap_outline(poses, views[v]), cheap_reference[v]), int(v))
+                     for v in picks]
+            cheap = [c for c in cheap if c[0] >= cheap_min]
+            if not cheap:
+                continue
+            renderer = drawer.renderer(poses)
+            # the view with the cheap outline closest to the complete's first
+            for _, v in sorted(cheap, key=lambda c: (-c[0], c[1])):
+                img = renderer.render(drawer._cam(views[v], drawer.size))
+                o, lf = compare(img, reference[v])
+                if tiers.subtle(o, lf):
+                    found.append(Mined(idx, v, o, lf))
+                    got[k] += 1
+                    if len(found) >= quota or sum(m.pool_index == idx for m in found[-4:]) >= (
+                        views_per_state
+                    ):
+                        break
+    return found
