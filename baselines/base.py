@@ -67,6 +67,9 @@ class Baseline(abc.ABC):
     #: The kind of task it solves (:class:`Policy` subclasses solve ``assembly``).
     task_kind: ClassVar[str] = "conformity"
     options: ClassVar[dict[str, str]] = {}
+    #: Reads more than a drawing and a cloud (e.g. the state's meshes): a ceiling, not a
+    #: competitor; results say ``privileged: true`` and the leaderboard shows it apart.
+    privileged: ClassVar[bool] = False
 
     def __init__(
         self,

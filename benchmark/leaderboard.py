@@ -22,7 +22,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from benchmark.metrics import METRICS, aggregate
+from benchmark.metrics import DIFFICULTY_TIERS, METRICS, aggregate
 from benchmark.results import task_kind
 from builder import camera
 
@@ -66,8 +66,10 @@ def collect(records: list[dict]) -> list[dict]:
         recs = sorted(recs, key=lambda r: r["seed"])
         kind = task_kind(recs[0])
         tiers = {}
-        for tier in ("all",) if kind == "assembly" else ("all", "hard"):
-            ms = [r["metrics"] if tier == "all" else r["hard"]["metrics"] for r in recs]
+        names = ("all",) if kind == "assembly" else ("all", "hard") + tuple(
+            t for t in DIFFICULTY_TIERS if all((r.get("tiers") or {}).get(t) for r in recs))
+        for tier in names:
+            ms = [_tier_metrics(r, tier) for r in recs]
             tiers[tier] = {}
             for m in _metrics_of(kind):
                 agg = aggregate([x[m]["value"] for x in ms])
@@ -82,6 +84,10 @@ def collect(records: list[dict]) -> list[dict]:
             "seeds": [r["seed"] for r in recs],
             "n_pairs": first["n_episodes"] if kind == "assembly" else first["n"],
             "n_hard_pairs": None if kind == "assembly" else recs[0]["hard"]["metrics"]["n"],
+            "n_tier_pairs": {t: _tier_metrics(recs[0], t)["n"] for t in tiers
+                             if t not in ("all", "hard")},
+            "privileged": any(r.get("privileged") for r in recs),
+            "breakdown": {} if kind == "assembly" else _breakdown(recs),
             "tiers": tiers, "records": recs,
         })
 
@@ -93,11 +99,52 @@ def collect(records: list[dict]) -> list[dict]:
     return rows
 
 
+def _tier_metrics(record: dict, tier: str) -> dict:
+    if tier == "all":
+        return record["metrics"]
+    if tier == "hard":
+        return record["hard"]["metrics"]
+    return record["tiers"][tier]["metrics"]
+
+
+#: Breakdown columns: negative kinds, error families, sources (AUROC, mean over seeds).
+BREAKDOWN = (("per_kind", ("incomplete", "misassembled", "other_furniture")),
+             ("per_family", ("wrong_angle", "wrong_site", "wrong_face", "wrong_end")),
+             ("per_source", ("ikea", "procedural")))
+
+
+def _breakdown(recs: list[dict]) -> dict:
+    """``{key: {metric: agg}}`` AUROC by kind, error family and source (present ones)."""
+    out = {}
+    for field, keys in BREAKDOWN:
+        for k in keys:
+            ms = [(r.get(field) or {}).get(k) for r in recs]
+            if not all(ms):
+                continue
+            agg = aggregate([m["auroc"]["value"] for m in ms])
+            cis = [m["auroc"]["ci95"] for m in ms if m["auroc"]["ci95"]]
+            agg["ci_low"] = float(np.mean([c[0] for c in cis])) if cis else None
+            agg["ci_high"] = float(np.mean([c[1] for c in cis])) if cis else None
+            out[k] = agg
+    return out
+
+
 def _by_task(rows: list[dict]) -> dict[tuple, list[dict]]:
+    """Rows by (task, version, fingerprint), sections ordered by dataset and version."""
     out: dict[tuple, list[dict]] = defaultdict(list)
     for r in rows:
         out[(r["task"], r["dataset"]["version"], r["dataset"]["fingerprint"])].append(r)
-    return dict(out)
+    order = sorted(out, key=lambda k: (out[k][0]["dataset"]["name"], k[1], k[2], k[0]))
+    return {k: out[k] for k in order}
+
+
+def _dataset_heading(rs: list[dict]) -> str:
+    d = rs[0]["dataset"]
+    return f"{d['name']} {d['version']} (fingerprint {d['fingerprint'][:12]})"
+
+
+def _split_privileged(rs: list[dict]) -> tuple[list[dict], list[dict]]:
+    return [r for r in rs if not r["privileged"]], [r for r in rs if r["privileged"]]
 
 
 def _cell(agg: dict, *, pm: str = " ± ", fmt: str = "{:.3f}") -> str:
@@ -118,18 +165,24 @@ def _title(task: str, rows: list[dict]) -> str:
         return (f"{task} — {r['split']} split, {len(ids)} furniture "
                 f"({', '.join(ids)}), {d['name']} {d['version']} "
                 f"(fingerprint {d['fingerprint'][:12]}), {r['n_pairs']} episodes per seed")
+    tiers = "".join(f", {t} tier {n}" for t, n in r.get("n_tier_pairs", {}).items())
     return (f"{task} — {r['split']} split, {d['name']} {d['version']} "
             f"(fingerprint {d['fingerprint'][:12]}), {r['n_pairs']} pairs, "
-            f"hard tier {r['n_hard_pairs']}")
+            f"hard tier {r['n_hard_pairs']}{tiers}")
 
 
 # ------------------------------------------------------------------------- formats
 def to_markdown(rows: list[dict]) -> str:
     out = ["# assembly2d leaderboard", "",
            "Mean ± std over seeds; with one seed, the value and its 95% bootstrap interval "
-           "(furniture, then pairs).", ""]
+           "(furniture, then pairs). Sections by dataset and version; privileged baselines "
+           "(which read more than the drawing and the cloud) are a ceiling, shown apart.", ""]
+    heading = None
     for (task, _, _), rs in _by_task(rows).items():
-        out += [f"## {_title(task, rs)}", ""]
+        if _dataset_heading(rs) != heading:
+            heading = _dataset_heading(rs)
+            out += [f"## {heading}", ""]
+        out += [f"### {_title(task, rs)}", ""]
         if rs[0]["kind"] == "assembly":
             head = ["baseline", "seeds"] + [ASSEMBLY_LABELS[m] for m in ASSEMBLY_COLS]
             out.append("| " + " | ".join(head) + " |")
@@ -140,17 +193,46 @@ def to_markdown(rows: list[dict]) -> str:
                 out.append("| " + " | ".join(cells) + " |")
             out.append("")
             continue
+        extra = _extra_tiers(rs)
         head = (["baseline", "seeds"] + [LABELS[m] for m in ALL_COLS]
-                + [f"hard {LABELS[m]}" for m in HARD_COLS])
-        out.append("| " + " | ".join(head) + " |")
-        out.append("|" + "|".join(["---"] * 2 + ["---:"] * (len(head) - 2)) + "|")
-        for r in rs:
-            cells = [r["baseline"], str(len(r["seeds"]))]
-            cells += [_cell(r["tiers"]["all"][m]) for m in ALL_COLS]
-            cells += [_cell(r["tiers"]["hard"][m]) for m in HARD_COLS]
-            out.append("| " + " | ".join(cells) + " |")
-        out.append("")
+                + [f"hard {LABELS[m]}" for m in HARD_COLS] + [f"{t} AUROC" for t in extra])
+        competitors, ceiling = _split_privileged(rs)
+        for title, group in (("", competitors), ("Ceiling (privileged)", ceiling)):
+            if not group:
+                continue
+            if title:
+                out += [f"{title}:", ""]
+            out.append("| " + " | ".join(head) + " |")
+            out.append("|" + "|".join(["---"] * 2 + ["---:"] * (len(head) - 2)) + "|")
+            for r in group:
+                cells = [r["baseline"], str(len(r["seeds"]))]
+                cells += [_cell(r["tiers"]["all"][m]) for m in ALL_COLS]
+                cells += [_cell(r["tiers"]["hard"][m]) for m in HARD_COLS]
+                cells += [_cell(r["tiers"][t]["auroc"]) if t in r["tiers"] else "–"
+                          for t in extra]
+                out.append("| " + " | ".join(cells) + " |")
+            out.append("")
+        keys = _breakdown_keys(rs)
+        if keys:
+            out += ["AUROC by negative kind, error family and source (positives vs those "
+                    "negatives):", ""]
+            out.append("| baseline | " + " | ".join(keys) + " |")
+            out.append("|---|" + "|".join(["---:"] * len(keys)) + "|")
+            for r in competitors + ceiling:
+                name = r["baseline"] + (" (privileged)" if r["privileged"] else "")
+                cells = [_cell(r["breakdown"][k]) if k in r["breakdown"] else "–" for k in keys]
+                out.append(f"| {name} | " + " | ".join(cells) + " |")
+            out.append("")
     return "\n".join(out)
+
+
+def _extra_tiers(rs: list[dict]) -> list[str]:
+    return [t for t in DIFFICULTY_TIERS if any(t in r["tiers"] for r in rs)]
+
+
+def _breakdown_keys(rs: list[dict]) -> list[str]:
+    present = {k for r in rs for k in r.get("breakdown", {})}
+    return [k for _, keys in BREAKDOWN for k in keys if k in present]
 
 
 def to_csv(rows: list[dict]) -> str:
@@ -171,7 +253,8 @@ def to_csv(rows: list[dict]) -> str:
             d = r["dataset"]
             line = [r["task"], d["name"], d["version"], d["fingerprint"], r["split"],
                     r["baseline"], tier, len(r["seeds"]), " ".join(map(str, r["seeds"])),
-                    r["n_pairs"] if tier == "all" else r["n_hard_pairs"]]
+                    r["n_pairs"] if tier == "all" else
+                    r["n_hard_pairs"] if tier == "hard" else r["n_tier_pairs"][tier]]
             for m in METRICS + ASSEMBLY_METRICS:
                 a = r["tiers"][tier].get(m)
                 line += ["" if a is None or a[k] is None else repr(a[k])
@@ -223,7 +306,12 @@ def to_latex(rows: list[dict]) -> str:
             "Baseline & " + " & ".join(_tex(LABELS[m]) for m in ALL_COLS + HARD_COLS) + r" \\",
             r"\midrule",
         ]
-        for r in rs:
+        competitors, ceiling = _split_privileged(rs)
+        for r in competitors + ceiling:
+            if ceiling and r is ceiling[0]:
+                out.append(r"\midrule")
+                out.append(rf"\multicolumn{{{na + nh + 1}}}{{l}}"
+                           r"{\emph{ceiling (privileged)}} \\")
             cells = [_tex(r["baseline"])]
             cells += [_tex_cell(r["tiers"]["all"][m]) for m in ALL_COLS]
             cells += [_tex_cell(r["tiers"]["hard"][m]) for m in HARD_COLS]
@@ -525,16 +613,37 @@ def to_html(rows: list[dict], data=None) -> str:
         if rs[0]["kind"] == "assembly":
             out += _html_assembly(rs)
             continue
+        extra = _extra_tiers(rs)
         out.append("<table><thead><tr><th>baseline</th><th>seeds</th>")
         out += [f"<th>{html.escape(LABELS[m])}</th>" for m in ALL_COLS]
         out += [f"<th>hard {html.escape(LABELS[m])}</th>" for m in HARD_COLS]
+        out += [f"<th>{html.escape(t)} AUROC</th>" for t in extra]
         out.append("</tr></thead><tbody>")
-        for r in rs:
+        competitors, ceiling = _split_privileged(rs)
+        for r in competitors + ceiling:
+            if ceiling and r is ceiling[0]:
+                n_cols = 2 + len(ALL_COLS) + len(HARD_COLS) + len(extra)
+                out.append(f'<tr><td colspan="{n_cols}"><em>ceiling (privileged: reads '
+                           "more than the drawing and the cloud)</em></td></tr>")
             cells = [html.escape(r["baseline"]), str(len(r["seeds"]))]
             cells += [_html_cell(r["tiers"]["all"][m]) for m in ALL_COLS]
             cells += [_html_cell(r["tiers"]["hard"][m]) for m in HARD_COLS]
+            cells += [_html_cell(r["tiers"][t]["auroc"]) if t in r["tiers"] else "–"
+                      for t in extra]
             out.append("<tr>" + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
         out.append("</tbody></table>")
+        keys = _breakdown_keys(rs)
+        if keys:
+            out.append("<h3>AUROC by negative kind, error family and source</h3>")
+            out.append("<table><thead><tr><th>baseline</th>"
+                       + "".join(f"<th>{html.escape(k)}</th>" for k in keys)
+                       + "</tr></thead><tbody>")
+            for r in competitors + ceiling:
+                name = html.escape(r["baseline"] + (" (privileged)" if r["privileged"] else ""))
+                out.append(f"<tr><td>{name}</td>" + "".join(
+                    f"<td>{_html_cell(r['breakdown'][k]) if k in r['breakdown'] else '–'}</td>"
+                    for k in keys) + "</tr>")
+            out.append("</tbody></table>")
         out.append("<h3>ROC curves</h3>")
         out.append(f'<img alt="ROC curves of {html.escape(task)}" '
                    f'src="{_png_b64(roc_figure(rs))}">')

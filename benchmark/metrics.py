@@ -243,7 +243,17 @@ def roc_points(labels: np.ndarray, scores: np.ndarray, max_points: int = 256) ->
     return {"fpr": np.round(fpr, 5).tolist(), "tpr": np.round(tpr, 5).tolist()}
 
 
-def _breakdowns(frame: pd.DataFrame, s: np.ndarray, n_resamples: int, keys: tuple) -> dict:
+def _versus(y, s, groups, neg: np.ndarray, n_resamples: int, rng) -> dict:
+    """Positives vs the negatives ``neg``, among the drawn furniture that have such negatives."""
+    having = np.unique(groups[neg])
+    m = np.isin(groups, having) & ((y == 1) | neg)
+    return summarize(y[m], s[m], groups[m], n_resamples=n_resamples, rng=rng)
+
+
+def _breakdowns(
+    frame: pd.DataFrame, s: np.ndarray, n_resamples: int, keys: tuple,
+    families: np.ndarray | None = None,
+) -> dict:
     y = frame["label"].to_numpy()
     groups = frame["furniture_id"].to_numpy()
     out: dict = {"metrics": summarize(
@@ -265,11 +275,41 @@ def _breakdowns(frame: pd.DataFrame, s: np.ndarray, n_resamples: int, keys: tupl
         per_kind[kind] = summarize(y[m], s[m], groups[m], n_resamples=n_resamples,
                                    rng=rng_for("bootstrap", *keys, "kind", kind))
     out["per_kind"] = per_kind
+    if families is not None:
+        # misassembled negatives by error family (a state may commit several)
+        per_family = {}
+        for fam in schema.ERROR_FAMILIES:
+            neg = (y == 0) & np.array([fam in f for f in families], dtype=bool)
+            if neg.any():
+                per_family[fam] = _versus(y, s, groups, neg, n_resamples,
+                                          rng_for("bootstrap", *keys, "family", fam))
+        out["per_family"] = per_family
     return out
 
 
+#: Tiers by difficulty (flags of the pairs table), reported beside ``hard``.
+DIFFICULTY_TIERS = ("subtle", "ambiguous")
+
+
+def tier_mask(frame: pd.DataFrame, tier: str) -> np.ndarray | None:
+    """``(n,) bool`` membership of a difficulty tier; ``None`` when no negative is in it.
+
+    The flagged rows; if no positive is flagged, every positive joins (as :func:`hard_mask`).
+    """
+    if tier not in frame.columns:
+        return None
+    flag = frame[tier].to_numpy(bool).copy()
+    pos = frame["label"].to_numpy() == 1
+    if not (flag & ~pos).any():
+        return None
+    if not (flag & pos).any():
+        flag |= pos
+    return flag
+
+
 def report(
-    frame: pd.DataFrame, scores: np.ndarray, *, task: str, split: str, n_resamples: int
+    frame: pd.DataFrame, scores: np.ndarray, *, task: str, split: str, n_resamples: int,
+    families: np.ndarray | None = None, sources: np.ndarray | None = None,
 ) -> dict:
     """Everything a result records about one run's scores.
 
@@ -282,28 +322,55 @@ def report(
     task, split : str
         Seed the bootstrap, so every baseline of a task is resampled alike (paired).
     n_resamples : int
+    families : (n,) object, optional
+        Error families of each pair's state (a sequence per row, empty for
+        non-misassembled states): adds ``per_family`` to every breakdown.
+    sources : (n,) object, optional
+        Source of each drawn furniture (``ikea``, ``procedural``): adds ``per_source``
+        (each shaped like a ``per_class`` entry) when there are several.
 
     Returns
     -------
     report : dict
-        ``metrics``, ``per_class``, ``per_kind`` (full list), ``hard`` (the same three
-        on the hard tier) and ``curves`` (ROC points of both).
+        ``metrics``, ``per_class``, ``per_kind``, ``per_family`` (full list), ``hard``
+        (the same on the hard tier), ``tiers`` (``subtle``, ``ambiguous``: the same
+        again, ``None`` where the pairs have no such tier), ``per_source`` and
+        ``curves`` (ROC points of the full list and of each tier).
     """
     from benchmark.tasks import hard_mask
 
     s = np.asarray(scores, dtype=np.float64)
+    fam = None if families is None else np.asarray(families, dtype=object)
+    y = frame["label"].to_numpy()
+    curves = {"roc": roc_points(y, s)}
     # small products: BLAS threads only add contention (measured 40x slower on 2 busy cores)
     with warnings.catch_warnings(), threadpool_limits(1):
         warnings.simplefilter("ignore", category=UserWarning)
-        full = _breakdowns(frame, s, n_resamples, (task, split))
+        full = _breakdowns(frame, s, n_resamples, (task, split), fam)
         hard = hard_mask(frame)
-        hard_part = _breakdowns(frame[hard], s[hard], n_resamples, (task, split, "hard"))
-    y = frame["label"].to_numpy()
-    return {
-        **full,
-        "hard": hard_part,
-        "curves": {"roc": roc_points(y, s), "hard_roc": roc_points(y[hard], s[hard])},
-    }
+        hard_part = _breakdowns(frame[hard], s[hard], n_resamples, (task, split, "hard"),
+                                None if fam is None else fam[hard])
+        curves["hard_roc"] = roc_points(y[hard], s[hard])
+        tiers = {}
+        for tier in DIFFICULTY_TIERS:
+            m = tier_mask(frame, tier)
+            if m is None:
+                tiers[tier] = None
+                continue
+            tiers[tier] = _breakdowns(frame[m], s[m], n_resamples, (task, split, tier),
+                                      None if fam is None else fam[m])
+            curves[f"{tier}_roc"] = roc_points(y[m], s[m])
+        out = {**full, "hard": hard_part, "tiers": tiers, "curves": curves}
+        if sources is not None and len(set(sources)) > 1:
+            src = np.asarray(sources, dtype=object)
+            groups = frame["furniture_id"].to_numpy()
+            out["per_source"] = {
+                name: summarize(y[src == name], s[src == name], groups[src == name],
+                                n_resamples=n_resamples,
+                                rng=rng_for("bootstrap", task, split, "source", name))
+                for name in sorted(set(src))
+            }
+    return out
 
 
 def aggregate(values: Sequence[float | None]) -> dict:

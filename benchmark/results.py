@@ -12,8 +12,14 @@ Schema (``schema_version`` 1)::
     metrics      {accuracy|balanced_accuracy|auroc|average_precision|f1: {value, ci95},
                   confusion_matrix [[tn, fp], [fn, tp]], n, n_positive, n_negative, n_furniture}
     per_class    {class: <metrics>}            per_kind {kind: <metrics>} (positives vs kind)
-    hard         {metrics, per_class, per_kind} (the hard tier)
-    curves       {roc: {fpr, tpr}, hard_roc: {fpr, tpr}}
+    per_family   {wrong_angle|wrong_site|wrong_face|wrong_end: <metrics>} (positives vs the
+                  misassembled negatives of that error family)
+    hard         {metrics, per_class, per_kind, per_family} (the hard tier)
+    tiers        {subtle|ambiguous: {metrics, per_class, per_kind, per_family} or null}
+                  (difficulty tiers of the pairs table; null where the pairs have none)
+    per_source   (pairs of several sources only) {ikea|procedural: <metrics>}
+    privileged   true for a baseline that reads more than drawing and cloud (a ceiling)
+    curves       {roc, hard_roc, subtle_roc, ambiguous_roc: {fpr, tpr}}
     samples      [{pair_id, label, negative_kind, hard, score}] (a fixed few per task)
     training     (baselines that report it) {curves: {model: {epoch, train_loss,
                   train_accuracy, val_loss, val_accuracy, ...}}, per_class, throughput:

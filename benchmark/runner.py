@@ -50,6 +50,24 @@ def sample_indices(pairs: PairSet) -> np.ndarray:
     return np.array(sorted(out), dtype=np.int64)
 
 
+def pair_families(pairs: PairSet) -> np.ndarray:
+    """``(n,) object``: the error families of each pair's state (``()`` unless misassembled)."""
+    st = pairs.data.states.set_index("state_id")["error_families"]
+    f = pairs.frame
+    fam = st.reindex(f["state_id"].to_numpy()).to_numpy(object)
+    mis = (f["negative_kind"] == "misassembled").to_numpy()
+    return np.array([tuple(x) if m and x is not None else () for x, m in zip(fam, mis,
+                                                                           strict=True)],
+                    dtype=object)
+
+
+def pair_sources(pairs: PairSet) -> np.ndarray:
+    """``(n,) object``: ``procedural`` or ``ikea``, the source of each pair's drawn furniture."""
+    fam = pairs.data.furniture.set_index("furniture_id")["family"]
+    got = fam.reindex(pairs.frame["furniture_id"].to_numpy()).to_numpy(object)
+    return np.where(got == "proc", "procedural", "ikea").astype(object)
+
+
 def score_record(
     pairs: PairSet,
     scores: np.ndarray,
@@ -62,6 +80,7 @@ def score_record(
     config: dict | None = None,
     n_train_pairs: int = 0,
     training: dict | None = None,
+    privileged: bool = False,
 ) -> dict:
     """The result record of scores on a task's evaluated pairs (metrics computed here).
 
@@ -71,7 +90,8 @@ def score_record(
     """
     t0 = time.perf_counter()
     rep = metrics.report(
-        pairs.frame, scores, task=pairs.task, split=pairs.split, n_resamples=budget.bootstrap
+        pairs.frame, scores, task=pairs.task, split=pairs.split, n_resamples=budget.bootstrap,
+        families=pair_families(pairs), sources=pair_sources(pairs),
     )
     timings = {**timings, "metrics_s": time.perf_counter() - t0}
     timings["total_s"] = sum(v for k, v in timings.items() if k in DURATIONS)
@@ -102,6 +122,7 @@ def score_record(
         "code_version": results.code_version(),
         "hardware": results.hardware(device),
         "baseline_config": config or {},
+        "privileged": bool(privileged),
         "n_train_pairs": int(n_train_pairs),
         **rep,
         "samples": samples,
@@ -160,6 +181,7 @@ def run_one(
     record = score_record(
         test, scores, baseline=baseline_name, seed=seed, budget=budget, device=device,
         timings=timings, config=model.config(), n_train_pairs=n_train, training=training,
+        privileged=getattr(cls, "privileged", False),
     )
     if results_dir is not None:
         path = results.write_result(record, results_dir)

@@ -20,7 +20,9 @@
       through F's views in a seeded permutation;
     - hard tier: all positives, misassembled states of F with every part placed, and
       complete states of the other furniture of the class (kinds only: unlike the
-      builder's pairs, no matching on trivial statistics).
+      builder's pairs, no matching on trivial statistics);
+    - no difficulty tiers (``subtle``/``ambiguous`` are false, the difficulty columns
+      NaN): its azimuths are drawn here, the builder measured its own pairs only.
 
     Pair ids: ``<F>/neg/<state_id>`` and ``<F>/pos/<k:05d>``.
 
@@ -118,6 +120,11 @@ class Conformity(Task):
         return p[p["split"] == split]
 
 
+#: The thesis pairing draws its own azimuths: no difficulty was measured for its pairs.
+_NO_DIFFICULTY = {"outline_iou": np.nan, "line_f1": np.nan, "chamfer": np.nan,
+                  "subtle": False, "ambiguous": False, "mined": False}
+
+
 class ConformityThesis(Task):
     name = "conformity-thesis"
     description = (
@@ -167,6 +174,7 @@ class ConformityThesis(Task):
                     "label": np.zeros(n, np.int8),
                     "negative_kind": kind,
                     "hard": hard,
+                    **_NO_DIFFICULTY,
                 }))
                 parts.append(pd.DataFrame({
                     "pair_id": [f"{f}/pos/{k:05d}" for k in range(n)],
@@ -177,6 +185,7 @@ class ConformityThesis(Task):
                     "label": np.ones(n, np.int8),
                     "negative_kind": "positive",
                     "hard": True,
+                    **_NO_DIFFICULTY,
                 }))
         if not parts:
             raise DatasetError(f"{data.root}: no states in split {split!r}")

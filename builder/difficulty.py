@@ -74,7 +74,7 @@ def iou(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.count_nonzero(a & b) / union) if union else 1.0
 
 
-def _dist(lines: np.ndarray) -> np.ndarray:
+def distance_to_lines(lines: np.ndarray) -> np.ndarray:
     """``(s, s) float32``: distance (px) of every pixel to the nearest line pixel."""
     return cv2.distanceTransform((~lines).astype(np.uint8), cv2.DIST_L2, 3)
 
@@ -90,7 +90,7 @@ class Drawing:
     @classmethod
     def of(cls, image: np.ndarray) -> Drawing:
         lines = line_mask(image)
-        return cls(lines, outline_mask(image), _dist(lines))
+        return cls(lines, outline_mask(image), distance_to_lines(lines))
 
 
 def line_f1_masks(a: Drawing, b: Drawing, tol: float = TOL_PX) -> float:

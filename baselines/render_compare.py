@@ -1,0 +1,156 @@
+"""``render-compare``: a privileged ceiling that redraws the candidate state.
+
+It reads more than a drawing and a cloud: the state's meshes and poses, from the
+dataset's OpenUSD layers (``usd/<furniture>/parts.usda`` for the part meshes and the
+normalization, ``states.usda`` for each state's part poses). It draws the candidate
+state with the dataset's own renderer (:class:`builder.render.LineRenderer`) at every
+azimuth of the split's views and scores a pair by the best line F1
+(:mod:`builder.difficulty`: line pixels matched within 2 px) between those drawings
+and the given one. A conforming state has a view whose drawing is the given drawing,
+so its score is 1; what the drawing can show of an error is what it can detect.
+
+It is a ceiling, not a competitor (``privileged = True``): results say so and the
+leaderboard shows it apart. A state's drawings at all azimuths are rendered once and
+memoized per dataset (as masks: lines and their distance transforms), so the pairs of
+one state cost one set of renders.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from baselines.base import Baseline
+from benchmark.data import PairSet
+from benchmark.progress import track
+from benchmark.registry import register_baseline
+from builder import camera, difficulty, render
+from builder.errors import DatasetError
+
+
+def _pxr():
+    from pxr import Sdf
+
+    return Sdf
+
+
+def _matrix(value) -> np.ndarray:
+    """``(4, 4) float64`` column-vector matrix of a USD ``Matrix4d`` (row-vector)."""
+    return np.array(value, dtype=np.float64).reshape(4, 4).T
+
+
+class UsdScenes:
+    """Part meshes and state poses of one dataset, read from its USD layers (memoized)."""
+
+    def __init__(self, root):
+        self.root = root
+        self._parts: dict[str, tuple] = {}
+        self._layers: dict[str, object] = {}
+
+    def _layer(self, path):
+        Sdf = _pxr()
+        key = str(path)
+        if key not in self._layers:
+            layer = Sdf.Layer.FindOrOpen(key)
+            if layer is None:
+                raise DatasetError(f"{path}: cannot open the USD layer")
+            self._layers[key] = layer
+        return self._layers[key]
+
+    def parts(self, furniture_id: str, usd_path: str):
+        """``(prepared parts, normalization (4, 4))`` of a furniture's ``parts.usda``."""
+        from builder import render, usd
+
+        if furniture_id not in self._parts:
+            path = (self.root / usd_path).parent / "parts.usda"
+            layer = self._layer(path)
+            root = layer.GetPrimAtPath(f"/{usd.identifier(furniture_id)}")
+            if root is None:
+                raise DatasetError(f"{path}: no root prim for {furniture_id!r}")
+            norm = _matrix(root.customData["normalization"])
+            meshes = {}
+            for child in root.nameChildren:
+                idx = int(child.customData["part_index"])
+                pts = np.array(child.attributes["points"].default, dtype=np.float64)
+                faces = np.array(child.attributes["faceVertexIndices"].default, dtype=np.int64)
+                meshes[idx] = (pts.reshape(-1, 3), faces.reshape(-1, 3))
+            ordered = [meshes[i] for i in range(len(meshes))]
+            self._parts[furniture_id] = (render.LineRenderer.prepare(ordered, furniture_id), norm)
+        return self._parts[furniture_id]
+
+    def poses(self, usd_path: str, prim: str) -> dict[int, np.ndarray]:
+        """Part index -> pose (assembled frame) of a state prim of ``states.usda``."""
+        path = self.root / usd_path
+        spec = self._layer(path).GetPrimAtPath(prim)
+        if spec is None:
+            raise DatasetError(f"{path}: no state prim {prim}")
+        out = {}
+        for child in spec.nameChildren:
+            idx = int(child.name.rsplit("_", 1)[1])
+            out[idx] = _matrix(child.attributes["xformOp:transform"].default)
+        return out
+
+
+def best_line_f1(stack_lines: np.ndarray, stack_dist: np.ndarray, drawing: difficulty.Drawing,
+                 tol: float = difficulty.TOL_PX) -> float:
+    """Best line F1 between a drawing and a state's drawings at every azimuth.
+
+    Parameters
+    ----------
+    stack_lines : (a, s, s) bool
+    stack_dist : (a, s, s) float32
+        Line pixels of the state's drawing at each azimuth, and their distance transforms.
+    drawing : Drawing
+        The given drawing's masks.
+    """
+    n_state = stack_lines.reshape(len(stack_lines), -1).sum(axis=1)
+    n_draw = int(drawing.lines.sum())
+    near = drawing.dist <= tol
+    hit_p = (stack_lines & near[None]).reshape(len(stack_lines), -1).sum(axis=1)
+    precision = np.divide(hit_p, n_state, out=np.zeros(len(n_state)), where=n_state > 0)
+    recall = (stack_dist[:, drawing.lines] <= tol).mean(axis=1) if n_draw else np.zeros(
+        len(n_state))
+    denom = precision + recall
+    f1 = np.divide(2 * precision * recall, denom, out=np.zeros_like(denom), where=denom > 0)
+    return float(f1.max())
+
+
+@register_baseline("render-compare")
+class RenderCompare(Baseline):
+    """Best line F1 between the drawing and the candidate state redrawn at every azimuth."""
+
+    description = ("privileged ceiling: redraws the state from its USD meshes at every "
+                   "azimuth, best line F1 against the drawing")
+    privileged = True
+
+    def predict(self, pairs: PairSet) -> np.ndarray:
+        data = pairs.data
+        azimuths = data.azimuths(pairs.split)
+        size = int(data.image(pairs.frame["view_id"].iloc[0]).shape[0])
+        cams = [camera.Camera(float(a), size=size) for a in azimuths]
+        scenes = data.memo.setdefault(("render-compare-usd",), UsdScenes(data.root))
+        dmemo = data.memo.setdefault(("render-compare-drawing",), {})
+        states = data.states.set_index("state_id")
+        frame = pairs.frame
+        view_ids = frame["view_id"].to_numpy()
+        state_ids, inverse = np.unique(frame["state_id"].to_numpy(str), return_inverse=True)
+        scores = np.empty(len(pairs), np.float64)
+        for i in track(range(len(state_ids)), f"render-compare ({pairs.task})", len(state_ids)):
+            sid = state_ids[i]
+            row = states.loc[sid]
+            prepared, norm = scenes.parts(row["furniture_id"], row["usd_path"])
+            poses = scenes.poses(row["usd_path"], row["usd_prim"])
+            renderer = render.LineRenderer.posed(
+                prepared, {k: norm @ p for k, p in poses.items()}, sid)
+            lines = np.stack([difficulty.line_mask(renderer.render(c)) for c in cams])
+            dist = np.stack([difficulty.distance_to_lines(m) for m in lines])
+            for j in np.flatnonzero(inverse == i):
+                v = view_ids[j]
+                if v not in dmemo:
+                    dmemo[v] = difficulty.Drawing.of(data.image(v))
+                scores[j] = best_line_f1(lines, dist, dmemo[v])
+        return scores
+
+    def config(self) -> dict:
+        return {"tolerance_px": difficulty.TOL_PX, "ink": difficulty.INK,
+                "azimuths": "every azimuth of the split's views",
+                "reads": "the state's meshes and poses (usd/<furniture>/*.usda)"}
