@@ -264,19 +264,30 @@ def write_synthetic_dataset(
         n = len(neg)
         nv = vids[rng.integers(0, len(vids), n)]
         pv = np.tile(rng.permutation(vids), -(-n // len(vids)))[:n]
+        # difficulty: made up, but of the builder's ranges; own states look alike outside
+        own_state = kinds != "other_furniture"
+        outline = np.where(own_state, rng.uniform(0.8, 1.0, n), rng.uniform(0.2, 0.7, n))
+        lines = np.where(own_state, rng.uniform(0.7, 1.0, n), rng.uniform(0.1, 0.5, n))
+        subtle = (outline >= 0.9) & (lines <= 0.9)
+        ambiguous = lines >= 0.98
         for i in range(n):
             pair_rows.append({
                 "split": f.split, "furniture_id": f.furniture_id, "class": f._2,
                 "view_id": nv[i], "state_id": neg["state_id"].iloc[i],
                 "state_furniture_id": neg["furniture_id"].iloc[i], "label": 0,
-                "negative_kind": kinds[i], "hard": bool(hard[i])})
-        n_hard = int(hard.sum())
+                "negative_kind": kinds[i], "hard": bool(hard[i]),
+                "outline_iou": float(outline[i]), "line_f1": float(lines[i]),
+                "chamfer": float(1 - outline[i]) / 4, "subtle": bool(subtle[i]),
+                "ambiguous": bool(ambiguous[i]), "mined": False})
+        n_hard, n_subtle, n_amb = int(hard.sum()), int(subtle.sum()), int(ambiguous.sum())
         for i in range(n):
             pair_rows.append({
                 "split": f.split, "furniture_id": f.furniture_id, "class": f._2,
                 "view_id": pv[i], "state_id": complete["state_id"],
                 "state_furniture_id": f.furniture_id, "label": 1,
-                "negative_kind": "positive", "hard": i < n_hard})
+                "negative_kind": "positive", "hard": i < n_hard,
+                "outline_iou": None, "line_f1": None, "chamfer": None,
+                "subtle": i < n_subtle, "ambiguous": i < n_amb, "mined": False})
     pairs = pd.DataFrame(pair_rows)
     order = rng_for(seed, "synthetic-pair-ids").permutation(len(pairs))
     pairs.insert(0, "pair_id", [f"p{order[i]:07d}" for i in range(len(pairs))])

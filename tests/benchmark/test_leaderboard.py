@@ -38,20 +38,26 @@ def _render(results_dir, fmt, tmp_path, data=None):
 
 def test_markdown(results_dir, tmp_path):
     md = _render(results_dir, "md", tmp_path)
+    assert len(re.findall(r"^## assembly2d ", md, re.M)) == 1  # one dataset section
     for task in ("conformity", "conformity-thesis"):
-        assert re.search(rf"^## {task} — test split", md, re.M)
-    rows = [line for line in md.splitlines() if line.startswith("| ") and "baseline" not in line]
-    assert len(rows) == 2 * len(BASELINES)
-    assert all(line.count("|") == 11 for line in rows)  # 10 columns
+        assert re.search(rf"^### {task} — test split", md, re.M)
+    conf, thesis = md.split("### conformity-thesis")
+    for section, n_cols in ((conf, 12), (thesis, 10)):  # the builder's pairs have tiers
+        rows = [line for line in section.splitlines()
+                if line.startswith("| ") and line.count("|") == n_cols + 1
+                and "baseline" not in line]
+        assert len(rows) == len(BASELINES)
+    assert "| subtle AUROC | ambiguous AUROC |" in conf
+    assert "AUROC by negative kind, error family" in conf and "wrong_site" in conf
     assert "| random | 2 | 0." in md and " ± " in md
 
 
 def test_csv_parses(results_dir, tmp_path):
     rows = list(csv.DictReader(io.StringIO(_render(results_dir, "csv", tmp_path))))
-    assert len(rows) == 2 * len(BASELINES) * 2
+    assert len(rows) == len(BASELINES) * (4 + 2)
     assert {(r["task"], r["baseline"], r["tier"]) for r in rows} == {
         (t, b, tier) for t in ("conformity", "conformity-thesis") for b in BASELINES
-        for tier in ("all", "hard")}
+        for tier in ("all", "hard") + (("subtle", "ambiguous") if t == "conformity" else ())}
     for r in rows:
         assert r["n_seeds"] == "2" and r["seeds"] == "0 1"
         assert 0 <= float(r["auroc_mean"]) <= 1 and float(r["auroc_std"]) >= 0
@@ -137,3 +143,15 @@ def _data(root):
     from benchmark.data import BenchmarkData
 
     return BenchmarkData(root)
+
+
+def test_privileged_baselines_are_a_ceiling_apart(results_dir):
+    recs = load_results(results_dir)
+    for r in recs:
+        r["privileged"] = r["baseline"] == "silhouette"
+    md = leaderboard.render("md", recs)
+    conf = md.split("### conformity-thesis")[0]
+    head, ceiling = conf.split("Ceiling (privileged):")
+    assert "| silhouette |" not in head.split("AUROC by negative kind")[0]
+    assert "| silhouette |" in ceiling and "silhouette (privileged)" in ceiling
+    assert "ceiling (privileged" in leaderboard.render("html", recs)

@@ -41,7 +41,11 @@ def test_file_and_schema(record_and_dir, synthetic_root):
         assert len(tier["confusion_matrix"]) == 2
     assert set(rec["per_class"]) == {"bookcase", "chair", "table"}
     assert set(rec["per_kind"]) == {"incomplete", "misassembled", "other_furniture"}
-    assert set(rec["hard"]) == {"metrics", "per_class", "per_kind"}
+    assert set(rec["hard"]) == {"metrics", "per_class", "per_kind", "per_family"}
+    assert set(rec["tiers"]) == {"subtle", "ambiguous"} and rec["privileged"] is False
+    sub = rec["tiers"]["subtle"]
+    assert set(sub) == set(rec["hard"]) and sub["metrics"]["n_negative"] > 0
+    assert sub["metrics"]["n_positive"] == sub["metrics"]["n_negative"]
     assert rec["samples"] and {"pair_id", "score", "label"} <= set(rec["samples"][0])
     assert results.load_results(out) == [rec]
 

@@ -206,6 +206,12 @@ def write_mini_dataset(root: Path, f: Furniture) -> dict[str, str]:
                     "label": s.label,
                     "negative_kind": "positive" if s.label else s.kind,
                     "hard": False,
+                    "outline_iou": None,
+                    "line_f1": None,
+                    "chamfer": None,
+                    "subtle": False,
+                    "ambiguous": False,
+                    "mined": False,
                 }
             )
         pointcloud.write_shard(root / shard, rows)

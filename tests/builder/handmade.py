@@ -107,3 +107,32 @@ def make_chair() -> Furniture:
         "handmade",
         "CC0-1.0",
     )
+
+
+def make_bookcase() -> Furniture:
+    """An open-front box (sides, top, bottom, back panel) with one inner shelf.
+
+    The front faces +x (azimuth 0 looks into it); the back panel closes -x. By hand:
+    the shelf lies inside the box, so without it the outline is the same from any
+    azimuth; from the front its edges show through the open front, from behind the
+    back panel, sides, top and bottom hide it completely.
+    """
+    w, d, h, t = 1.2, 0.4, 0.6, 0.02  # width (y), depth (x), height (z), board thickness
+    boxes = [
+        ("side_left", (d, t, h), (0.0, -(w - t) / 2, h / 2)),
+        ("side_right", (d, t, h), (0.0, (w - t) / 2, h / 2)),
+        ("bottom", (d, w - 2 * t, t), (0.0, 0.0, t / 2)),
+        ("top", (d, w - 2 * t, t), (0.0, 0.0, h - t / 2)),
+        ("back", (t, w - 2 * t, h - 2 * t), (-(d - t) / 2, 0.0, h / 2)),
+        ("shelf", (d - t, w - 2 * t, 2 * t), (t / 2, 0.0, h / 2)),
+    ]
+    parts = [
+        _part(i, name, trimesh.creation.box(size), pose(at))
+        for i, (name, size, at) in enumerate(boxes)
+    ]
+    sites: list[Site] = []
+    welds = tuple((0, i) for i in range(1, len(parts)))
+    return Furniture(
+        "bookcase_handmade_0001", "handmade", "bookcase", parts, sites, welds, 0,
+        "handmade", "CC0-1.0",
+    )

@@ -1,0 +1,84 @@
+"""Difficulty tiers on a hand-made bookcase whose answers are known by construction."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from builder import difficulty
+from tests.builder.handmade import make_bookcase
+
+SHELF = 5
+
+
+@pytest.fixture(scope="module")
+def bookcase():
+    f = make_bookcase()
+    return f, difficulty.StateDrawer(f)
+
+
+def _draw(drawer, poses, azimuth):
+    return drawer.renderer(poses).render(drawer._cam(azimuth, drawer.size))
+
+
+def _measure(bookcase, azimuth):
+    f, drawer = bookcase
+    complete = {p.index: p.target for p in f.parts}
+    without_shelf = {i: p for i, p in complete.items() if i != SHELF}
+    pos = _draw(drawer, complete, azimuth)
+    neg = _draw(drawer, without_shelf, azimuth)
+    return difficulty.compare(neg, pos)
+
+
+def test_missing_shelf_seen_through_the_open_front_is_subtle(bookcase):
+    o, lf = _measure(bookcase, 0.0)
+    tiers = difficulty.Tiers()
+    assert o >= 0.9, o  # the shelf is inside the outline
+    assert lf <= 0.9, lf  # its edges are lines of the drawing
+    assert tiers.subtle(o, lf) and not tiers.ambiguous(lf)
+
+
+def test_missing_shelf_hidden_behind_the_back_panel_is_ambiguous(bookcase):
+    o, lf = _measure(bookcase, 200.0)
+    tiers = difficulty.Tiers()
+    assert o == pytest.approx(1.0)
+    assert lf >= 0.98, lf
+    assert tiers.ambiguous(lf) and not tiers.subtle(o, lf)
+
+
+def test_the_bottom_board_alone_is_not_subtle(bookcase):
+    f, drawer = bookcase
+    complete = {p.index: p.target for p in f.parts}
+    bottom = {2: complete[2]}
+    o, lf = difficulty.compare(_draw(drawer, bottom, 20.0), _draw(drawer, complete, 20.0))
+    assert o < 0.5 and not difficulty.Tiers().subtle(o, lf)
+
+
+def test_line_f1_and_outline_iou_by_hand():
+    a = np.full((64, 64), 255, np.uint8)
+    a[10:50, 10] = a[10:50, 50] = a[10, 10:51] = a[50, 10:51] = 0  # a square outline
+    b = a.copy()
+    b[30, 10:51] = 0  # plus a line across: same outline, more lines
+    o, lf = difficulty.compare(b, a)
+    assert o == pytest.approx(1.0)
+    n_a, n_b = int((a < 200).sum()), int((b < 200).sum())
+    # every line pixel of a is in b (recall 1); b's extra row is >= 2 px from a's lines
+    # but for its ends
+    assert lf == pytest.approx(2 * (n_a + 4) / n_b / (1 + (n_a + 4) / n_b), abs=0.02)
+    assert difficulty.compare(a, a) == (1.0, 1.0)
+
+
+def test_posed_renderer_draws_what_the_full_constructor_draws(bookcase):
+    from builder import render
+
+    f, drawer = bookcase
+    poses = {p.index: p.target for p in f.parts if p.index != 2}
+    full = render.LineRenderer.from_furniture(f, poses).render(drawer._cam(35.0, 256))
+    assert np.array_equal(_draw(drawer, poses, 35.0), full)
+
+
+def test_chamfer_is_zero_for_the_same_cloud_and_grows_with_a_shift():
+    rng = np.random.default_rng(0)
+    p = rng.random((600, 3))
+    assert difficulty.chamfer(p, p) == 0.0
+    assert difficulty.chamfer(p + [0.1, 0, 0], p) > difficulty.chamfer(p + [0.01, 0, 0], p)
