@@ -87,7 +87,7 @@ class UnitTiers:
             self.drawer, e.pool, lambda i: state(i).pose_map(), self.azimuths, refs, cheap,
             quota=quota, tiers=self.cfg.tiers,
             rng=rng_for(self.cfg.seed, "mine-subtle", self.spec.split, self.f.id),
-            max_candidates=self.cfg.mine_candidates_per_subtle * quota,
+            max_candidates=self.cfg.mine_candidates_per_subtle[self.spec.split] * quota,
             azimuths_per_state=self.cfg.mine_azimuths_per_state,
         )
         regular = {(s.id, v) for s, v in self.own}

@@ -49,9 +49,11 @@ class VersionConfig:
     mined_subtle_per_furniture: dict = field(
         default_factory=lambda: {"train": 50, "val": 50, "test": 150}
     )
-    #: mining effort per drawn furniture: states tried per subtle negative wanted, random
-    #: views tried per state
-    mine_candidates_per_subtle: int = 4
+    #: mining effort per drawn furniture, by split: states tried per subtle negative
+    #: wanted; and random views tried per state
+    mine_candidates_per_subtle: dict = field(
+        default_factory=lambda: {"train": 4, "val": 4, "test": 6}
+    )
     mine_azimuths_per_state: int = 4
     notes: tuple[str, ...] = ()
     profile: str = ""
@@ -199,7 +201,10 @@ def _v2_1() -> VersionConfig:
             "of 2.0.0 are unchanged: MINOR version."
         ),
         tiers=Tiers(),
-        mined_subtle_per_furniture={"train": 10, "val": 20, "test": 40},
+        # generated tables and stools have little inside their outline: test mining tries
+        # more states (measured on 7 test furniture: 0 to 40 subtle of 1000 tried)
+        mined_subtle_per_furniture={"train": 10, "val": 20, "test": 60},
+        mine_candidates_per_subtle={"train": 4, "val": 4, "test": 15},
     )
 
 

@@ -46,7 +46,10 @@ def test_layout_and_tables(smoke_dataset):
     assert states.state_id.is_unique
     per = states.groupby("furniture_id").kind.value_counts().unstack(fill_value=0)
     assert (per["complete"] == 1).all()
-    assert ((per["incomplete"] + per["misassembled"]) <= SMOKE.enumeration.cap).all()
+    info = json.loads((root / "dataset_info.json").read_text())
+    mined = pd.Series({f: c.get("mined_states", 0) for f, c in info["enumeration"].items()})
+    # the capped negatives plus the subtle ones mined beyond the cap
+    assert ((per["incomplete"] + per["misassembled"]) <= SMOKE.enumeration.cap + mined).all()
     # every state's cloud is where the table says
     for _, row in states.sample(10, random_state=0).iterrows():
         shard = pq.read_table(root / row.pointcloud_path)
@@ -79,9 +82,50 @@ def test_pairs_balanced_stratified_with_hard_tier(smoke_dataset):
     ).all()
 
 
+def test_pairs_difficulty_and_tiers(smoke_dataset):
+    pairs = pd.read_parquet(smoke_dataset / "tables" / "pairs.parquet")
+    tiers = SMOKE.tiers
+    neg, pos = pairs[pairs.label == 0], pairs[pairs.label == 1]
+    assert pos[["outline_iou", "line_f1", "chamfer"]].isna().all().all()
+    own = neg[neg.negative_kind != "other_furniture"]
+    assert own[["outline_iou", "line_f1", "chamfer"]].notna().all().all()
+    assert own.outline_iou.between(0, 1).all() and own.line_f1.between(0, 1).all()
+    measured = neg.dropna(subset=["outline_iou", "line_f1"])
+    want = (measured.outline_iou >= tiers.subtle_outline_iou - 1e-6) & (
+        measured.line_f1 <= tiers.subtle_line_f1 + 1e-6)
+    assert (measured.subtle == want).all()
+    assert (measured.ambiguous == (measured.line_f1 >= tiers.ambiguous_line_f1 - 1e-6)).all()
+    assert neg.subtle.sum() > 0 and neg[neg.mined].subtle.all()
+    assert not pos.mined.any()
+    # as many positives as negatives in each tier, per drawn furniture
+    for _, g in pairs.groupby(["split", "furniture_id"]):
+        for tier in ("subtle", "ambiguous"):
+            n = int((g[tier] & (g.label == 0)).sum())
+            assert int((g[tier] & (g.label == 1)).sum()) == n
+    # the mined negatives follow the stratified ones (pair ids n00000... in order)
+    for _, g in neg.groupby(["split", "furniture_id"]):
+        ids = g.sort_values("pair_id")
+        assert not ids.mined.iloc[: (~ids.mined).sum()].any()
+
+
+@pytest.mark.slow
+def test_minor_version_keeps_the_previous_pairs(smoke_dataset, tmp_path):
+    """1.1.0 adds columns, states and mined pairs; the pairs of 1.0.0 stay as they were."""
+    old = pipeline.build(versions.resolve("1.0.0", "smoke"), out=tmp_path,
+                         assets=str(ikea_assets()), workers=2, progress=False)
+    a = pd.read_parquet(old / "tables" / "pairs.parquet")
+    b = pd.read_parquet(smoke_dataset / "tables" / "pairs.parquet").set_index("pair_id")
+    cols = ["view_id", "state_id", "label", "negative_kind", "hard"]
+    assert (b.loc[a.pair_id, cols].reset_index(drop=True) == a[cols]).all().all()
+    assert a[["outline_iou", "line_f1"]].isna().all().all() and not a.subtle.any()
+    sa = pd.read_parquet(old / "tables" / "states.parquet")
+    sb = pd.read_parquet(smoke_dataset / "tables" / "states.parquet").set_index("state_id")
+    assert (sb.loc[sa.state_id, "pointcloud_row"].to_numpy() == sa.pointcloud_row).all()
+
+
 def test_dataset_info_and_card(smoke_dataset):
     info = json.loads((smoke_dataset / "dataset_info.json").read_text())
-    assert info["version"] == "1.0.0+smoke"
+    assert info["version"] == f"{SMOKE.version}+smoke"
     assert info["release_notes"] and len(info["fingerprint"]) == 64
     for counts in info["enumeration"].values():
         assert counts["total_before_cap"] >= counts["total_after_cap"]
