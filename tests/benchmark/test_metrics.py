@@ -119,3 +119,32 @@ def test_aggregate():
         "mean": pytest.approx(0.6), "std": pytest.approx(np.std([0.5, 0.7], ddof=1)), "n": 2}
     assert metrics.aggregate([0.5]) == {"mean": 0.5, "std": None, "n": 1}
     assert metrics.aggregate([None])["mean"] is None
+
+
+def test_report_tiers_families_and_sources():
+    f = _frame()
+    mis = (f["negative_kind"] == "misassembled").to_numpy()
+    inc = (f["negative_kind"] == "incomplete").to_numpy()
+    # subtle: the misassembled negatives of f1 and f2, plus as many positives (unflagged)
+    f["subtle"] = mis & f["furniture_id"].isin(["f1", "f2"]).to_numpy()
+    f["ambiguous"] = False
+    s = np.where(f["label"] == 1, 0.8, 0.3)
+    s[mis] = 0.9
+    s[inc] = 0.1
+    fam = np.array([("wrong_angle",) if m and i % 2 else ("wrong_end",) if m else ()
+                    for i, m in enumerate(mis)], dtype=object)
+    src = np.where(f["furniture_id"] == "f3", "procedural", "ikea").astype(object)
+    rep = metrics.report(f, s, task="t", split="test", n_resamples=30, families=fam,
+                         sources=src)
+    sub = rep["tiers"]["subtle"]
+    assert rep["tiers"]["ambiguous"] is None  # no negative in it
+    # 6 misassembled of f1, f2; no positive flagged: all 18 join (as for the hard tier)
+    assert sub["metrics"]["n_negative"] == 6 and sub["metrics"]["n_positive"] == 18
+    assert sub["metrics"]["auroc"]["value"] == 0.0
+    assert set(sub) == {"metrics", "per_class", "per_kind", "per_family"}
+    assert set(rep["per_family"]) == {"wrong_angle", "wrong_end"}
+    n_fam = sum("wrong_angle" in x for x in fam)
+    assert rep["per_family"]["wrong_angle"]["n_negative"] == n_fam
+    assert set(rep["per_source"]) == {"ikea", "procedural"}
+    assert rep["per_source"]["procedural"]["n_furniture"] == 1
+    assert "subtle_roc" in rep["curves"]
