@@ -31,7 +31,7 @@ def test_evaluate_and_leaderboard_on_real_build(smoke_dataset, tmp_path, capsys)
     files = sorted(p.name for p in results.glob("*.json"))
     assert "conformity__silhouette__seed0.json" in files
     rec = json.loads((results / "conformity__random__seed0.json").read_text())
-    assert rec["dataset"]["version"] == "1.0.0+smoke"
+    assert rec["dataset"]["version"] == "1.1.0+smoke"
     for key in ("accuracy", "balanced_accuracy", "auroc", "average_precision", "f1"):
         assert 0.0 <= rec["metrics"][key]["value"] <= 1.0
     # an outside model that is the random baseline scores exactly like it
@@ -68,3 +68,21 @@ def test_pairs_cover_the_test_split(smoke_dataset):
     pairs = pd.read_parquet(smoke_dataset / "tables" / "pairs.parquet")
     test = pairs[pairs.split == "test"]
     assert len(test) > 0 and test.label.mean() == 0.5
+
+
+def test_render_compare_is_a_privileged_ceiling(smoke_dataset, tmp_path, capsys):
+    results = tmp_path / "results"
+    code = main(["evaluate", "--data", str(smoke_dataset), "--tasks", "conformity",
+                 "--baselines", "render-compare", "--budget", "smoke", "--results", str(results),
+                 "--save-predictions"])
+    assert code == 0, capsys.readouterr().err
+    rec = json.loads((results / "conformity__render-compare__seed0.json").read_text())
+    assert rec["privileged"] is True
+    assert rec["tiers"]["subtle"]["metrics"]["n_negative"] > 0
+    preds = pd.read_csv(results / "predictions" / "conformity__render-compare__seed0.csv")
+    pairs = pd.read_parquet(smoke_dataset / "tables" / "pairs.parquet").set_index("pair_id")
+    label = pairs.loc[preds.pair_id, "label"].to_numpy()
+    # a positive's own drawing is among the redrawn azimuths: its best line F1 is ~1
+    assert preds.score[label == 1].min() > 0.99
+    # a subtle negative differs in its lines at the pair's azimuth (F1 <= 0.9 there)
+    assert rec["tiers"]["subtle"]["metrics"]["auroc"]["value"] > 0.9
