@@ -78,7 +78,8 @@ RECORD_SETS = {
     "pairs": (
         schema.PAIRS,
         "pair_id",
-        "Benchmark pairs (view, state) per split, with label, negative kind and hard tier.",
+        "Benchmark pairs (view, state) per split, with label, negative kind, hard tier, "
+        "difficulty (outline_iou, line_f1, chamfer) and the subtle and ambiguous tiers.",
     ),
 }
 
