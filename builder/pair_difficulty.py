@@ -89,6 +89,7 @@ class UnitTiers:
             rng=rng_for(self.cfg.seed, "mine-subtle", self.spec.split, self.f.id),
             max_candidates=self.cfg.mine_candidates_per_subtle[self.spec.split] * quota,
             azimuths_per_state=self.cfg.mine_azimuths_per_state,
+            views_per_state=self.cfg.mine_views_per_state,
         )
         regular = {(s.id, v) for s, v in self.own}
         kept = {s.id: s for s in e.states}

@@ -105,7 +105,7 @@ PAIRS = pa.schema(
         ("outline_iou", pa.float32()),  # IoU of the filled outer contours
         ("line_f1", pa.float32()),  # F1 of line pixels matched within 2 px
         ("chamfer", pa.float32()),  # cloud vs complete cloud, / complete bbox diagonal
-        ("subtle", pa.bool_()),  # subtle tier: outline_iou >= 0.9 and line_f1 <= 0.9
+        ("subtle", pa.bool_()),  # outline_iou >= 0.95 (VersionConfig.tiers), line_f1 <= 0.9
         ("ambiguous", pa.bool_()),  # ambiguous tier: line_f1 >= 0.98
         ("mined", pa.bool_()),  # a negative mined for the subtle tier (beyond the quota)
     ]

@@ -55,6 +55,8 @@ class VersionConfig:
         default_factory=lambda: {"train": 4, "val": 4, "test": 6}
     )
     mine_azimuths_per_state: int = 4
+    #: subtle views kept per mined state at most
+    mine_views_per_state: int = 3
     notes: tuple[str, ...] = ()
     profile: str = ""
 
@@ -123,7 +125,7 @@ V1_0_0 = VersionConfig(
 _TIERS_NOTE = (
     "Pairs carry their difficulty, measured from the meshes: outline_iou and line_f1 of "
     "the negative state's own drawing at the pair's azimuth vs the positive's, and the "
-    "chamfer distance of the clouds; tiers subtle (outline_iou >= 0.9, line_f1 <= 0.9) "
+    "chamfer distance of the clouds; tiers subtle (outline_iou >= 0.95, line_f1 <= 0.9) "
     "and ambiguous (line_f1 >= 0.98) are flags. Subtle negatives are mined on purpose "
     "from every enumerated state (the capped-out ones included) over several azimuths "
     "and added, with as many positives, after the existing pairs; mined states not kept "
@@ -138,8 +140,11 @@ V1_1_0 = dataclasses.replace(
         "Difficulty tiers. " + _TIERS_NOTE + " Existing states and pairs of 1.0.0 are "
         "unchanged (same ids, views, labels, kinds, hard flags): MINOR version."
     ),
-    tiers=Tiers(),
-    mined_subtle_per_furniture={"train": 50, "val": 50, "test": 150},
+    # outline threshold raised from 0.9 to 0.95 on validation: at 0.9 the silhouette
+    # baseline still separated the tier (AUROC 0.98 klubbo, 0.70 billy, 0.73 ivar), at
+    # 0.95 it did not (0.51 billy, 0.63 ivar; klubbo had none)
+    tiers=Tiers(subtle_outline_iou=0.95),
+    mined_subtle_per_furniture={"train": 50, "val": 50, "test": 300},
 )
 
 PROCEDURAL_PER_CLASS = 100
@@ -200,7 +205,7 @@ def _v2_1() -> VersionConfig:
             "Difficulty tiers, as in 1.1.0. " + _TIERS_NOTE + " Existing states and pairs "
             "of 2.0.0 are unchanged: MINOR version."
         ),
-        tiers=Tiers(),
+        tiers=Tiers(subtle_outline_iou=0.95),  # as 1.1.0 (chosen on 1.1.0's validation)
         # generated tables and stools have little inside their outline: test mining tries
         # more states (measured on 7 test furniture: 0 to 40 subtle of 1000 tried)
         mined_subtle_per_furniture={"train": 10, "val": 20, "test": 60},

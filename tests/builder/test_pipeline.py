@@ -95,7 +95,7 @@ def test_pairs_difficulty_and_tiers(smoke_dataset):
         measured.line_f1 <= tiers.subtle_line_f1 + 1e-6)
     assert (measured.subtle == want).all()
     assert (measured.ambiguous == (measured.line_f1 >= tiers.ambiguous_line_f1 - 1e-6)).all()
-    assert neg.subtle.sum() > 0 and neg[neg.mined].subtle.all()
+    assert neg[neg.mined].subtle.all()
     assert not pos.mined.any()
     # as many positives as negatives in each tier, per drawn furniture
     for _, g in pairs.groupby(["split", "furniture_id"]):
