@@ -137,7 +137,7 @@ def test_dataset_info_and_card(smoke_dataset):
 
 def test_verify_intact_and_tampered(smoke_out, tmp_path):
     copy = tmp_path / "copy"
-    shutil.copytree(smoke_out / "assembly2d" / "1.0.0+smoke", copy)
+    shutil.copytree(smoke_out / "assembly2d" / f"{SMOKE.version}+smoke", copy)
     assert pipeline.verify(copy) == []
     assert _cli("verify", str(copy)).returncode == 0
     png = next((copy / "views").rglob("*.png"))
@@ -164,7 +164,8 @@ def test_same_manifest_with_one_worker(smoke_out, tmp_path):
     other = pipeline.build(
         SMOKE, out=tmp_path, assets=str(ikea_assets()), workers=1, progress=False
     )
-    _same_manifest(smoke_out / "assembly2d" / "1.0.0+smoke" / "MANIFEST", other / "MANIFEST")
+    mine = smoke_out / "assembly2d" / f"{SMOKE.version}+smoke"
+    _same_manifest(mine / "MANIFEST", other / "MANIFEST")
 
 
 def test_same_manifest_with_ray(smoke_out, tmp_path):
@@ -172,7 +173,8 @@ def test_same_manifest_with_ray(smoke_out, tmp_path):
     other = pipeline.build(
         SMOKE, out=tmp_path, assets=str(ikea_assets()), workers=2, executor="ray", progress=False
     )
-    _same_manifest(smoke_out / "assembly2d" / "1.0.0+smoke" / "MANIFEST", other / "MANIFEST")
+    mine = smoke_out / "assembly2d" / f"{SMOKE.version}+smoke"
+    _same_manifest(mine / "MANIFEST", other / "MANIFEST")
 
 
 def test_resume_after_sigkill(smoke_out, tmp_path):
@@ -210,14 +212,14 @@ def test_resume_after_sigkill(smoke_out, tmp_path):
     assert 1 <= done < len(SMOKE.furniture)
     assert _cli(*cmd[3:]).returncode == 0
     _same_manifest(
-        smoke_out / "assembly2d" / "1.0.0+smoke" / "MANIFEST",
+        smoke_out / "assembly2d" / f"{SMOKE.version}+smoke" / "MANIFEST",
         out / "assembly2d" / "1.0.0+smoke" / "MANIFEST",
     )
     assert not (out / "assembly2d" / "1.0.0+smoke" / ".build").exists()
 
 
 def test_rebuild_of_complete_dataset_is_a_no_op(smoke_out):
-    root = smoke_out / "assembly2d" / "1.0.0+smoke"
+    root = smoke_out / "assembly2d" / f"{SMOKE.version}+smoke"
     before = (root / "MANIFEST").stat().st_mtime_ns
     pipeline.build(SMOKE, out=smoke_out, assets=str(ikea_assets()), progress=False)
     assert (root / "MANIFEST").stat().st_mtime_ns == before
