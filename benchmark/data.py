@@ -178,10 +178,16 @@ class BenchmarkData:
             t = pq.read_table(path)
         except (OSError, pa.ArrowException) as exc:
             raise DatasetError(f"{path}: unreadable ({exc})") from None
-        missing = [f.name for f in schema.TABLES[name] if f.name not in t.column_names]
+        added = schema.ADDED_COLUMNS.get(name, {})
+        missing = [f.name for f in schema.TABLES[name]
+                   if f.name not in t.column_names and f.name not in added]
         if missing:
             raise DatasetError(f"{path}: missing columns {', '.join(missing)}")
-        return t.to_pandas()
+        df = t.to_pandas()
+        for col, value in added.items():  # a dataset built before these columns existed
+            if col not in df.columns:
+                df[col] = np.nan if value is None else value
+        return df
 
     @cached_property
     def furniture(self) -> pd.DataFrame:

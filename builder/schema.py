@@ -112,3 +112,9 @@ PAIRS = pa.schema(
 )
 
 TABLES = {"furniture": FURNITURE, "states": STATES, "views": VIEWS, "pairs": PAIRS}
+#: Columns of a table that datasets built before they existed lack (1.0.0, 2.0.0), with
+#: the value a reader fills in: no difficulty measured, in no difficulty tier.
+ADDED_COLUMNS = {
+    "pairs": {"outline_iou": None, "line_f1": None, "chamfer": None, "subtle": False,
+              "ambiguous": False, "mined": False},
+}

@@ -122,6 +122,12 @@ def test_bad_datasets(tmp_path, synthetic_root):
     pq.write_table(t, tmp_path / "tables/pairs.parquet")
     with pytest.raises(DatasetError, match="missing columns hard"):
         BenchmarkData(tmp_path).pairs  # noqa: B018
+    # a 1.0.0 table (no difficulty columns) reads, with no difficulty and no tiers
+    old = pq.read_table(synthetic_root / "tables/pairs.parquet").drop_columns(
+        ["outline_iou", "line_f1", "chamfer", "subtle", "ambiguous", "mined"])
+    pq.write_table(old, tmp_path / "tables/pairs.parquet")
+    p = BenchmarkData(tmp_path).pairs
+    assert p.outline_iou.isna().all() and not p.subtle.any() and not p.mined.any()
     d = BenchmarkData(synthetic_root)
     with pytest.raises(DatasetError, match="not in tables/states.parquet"):
         d.clouds(["no-such-state"])
