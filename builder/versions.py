@@ -141,8 +141,10 @@ V1_1_0 = dataclasses.replace(
         "unchanged (same ids, views, labels, kinds, hard flags): MINOR version."
     ),
     # outline threshold raised from 0.9 to 0.95 on validation: at 0.9 the silhouette
-    # baseline still separated the tier (AUROC 0.98 klubbo, 0.70 billy, 0.73 ivar), at
-    # 0.95 it did not (0.51 billy, 0.63 ivar; klubbo had none)
+    # baseline separated mined subtle negatives from their furniture's positives (AUROC
+    # 0.98 klubbo, 0.70 billy, 0.73 ivar), at 0.95 less (0.51 billy, 0.63 ivar). On the
+    # built 1.1.0's val tier (positives as flagged) silhouette scores 0.70 at 0.95 and
+    # 0.55 at 0.97 (13 negatives): a further raise is the lead's call (it needs a rebuild)
     tiers=Tiers(subtle_outline_iou=0.95),
     mined_subtle_per_furniture={"train": 50, "val": 50, "test": 300},
 )
