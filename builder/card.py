@@ -141,7 +141,8 @@ def split_table(info: dict) -> str:
     )
     cols = sorted(
         {k for s in splits for k in info["splits"][s]},
-        key=lambda k: (["furniture", "states", "views", "pairs"] + [k]).index(k),
+        # known columns first, the others by name (a set's order varies between processes)
+        key=lambda k: ((["furniture", "states", "views", "pairs"] + [k]).index(k), k),
     )
     rows = [[s] + [info["splits"][s].get(c, 0) for c in cols] for s in splits]
     total = ["**total**"] + [sum(info["splits"][s].get(c, 0) for s in splits) for c in cols]

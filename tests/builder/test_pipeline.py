@@ -199,7 +199,7 @@ def test_resume_after_sigkill(smoke_out, tmp_path):
     proc = subprocess.Popen(
         cmd, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True
     )
-    units = out / "assembly2d" / "1.0.0+smoke" / ".build" / "units"
+    units = out / "assembly2d" / f"{SMOKE.version}+smoke" / ".build" / "units"
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and not (
         units.is_dir() and len(list(units.glob("*.json"))) >= 2
@@ -207,15 +207,16 @@ def test_resume_after_sigkill(smoke_out, tmp_path):
         time.sleep(0.05)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
-    assert units.is_dir() and not (out / "assembly2d" / "1.0.0+smoke" / "MANIFEST").exists()
+    built = out / "assembly2d" / f"{SMOKE.version}+smoke"
+    assert units.is_dir() and not (built / "MANIFEST").exists()
     done = len(list(units.glob("*.json")))
     assert 1 <= done < len(SMOKE.furniture)
     assert _cli(*cmd[3:]).returncode == 0
     _same_manifest(
         smoke_out / "assembly2d" / f"{SMOKE.version}+smoke" / "MANIFEST",
-        out / "assembly2d" / "1.0.0+smoke" / "MANIFEST",
+        out / "assembly2d" / f"{SMOKE.version}+smoke" / "MANIFEST",
     )
-    assert not (out / "assembly2d" / "1.0.0+smoke" / ".build").exists()
+    assert not (out / "assembly2d" / f"{SMOKE.version}+smoke" / ".build").exists()
 
 
 def test_rebuild_of_complete_dataset_is_a_no_op(smoke_out):
@@ -319,7 +320,7 @@ def test_keep_going_records_failure(tmp_path):
     assert plain.returncode != 0 and "leg1.stl" in plain.stderr and "Traceback" not in plain.stderr
     kept = _cli(*args, "--keep-going")
     assert kept.returncode != 0  # the dataset is there, but the failure is not hidden
-    root = tmp_path / "out" / "assembly2d" / "1.0.0+custom"
+    root = tmp_path / "out" / "assembly2d" / f"{SMOKE.version}+custom"
     info = json.loads((root / "dataset_info.json").read_text())
     assert [f["furniture_id"] for f in info["failures"]] == ["table_lack_0825"]
     assert "leg1.stl" in info["failures"][0]["error"]
