@@ -358,7 +358,7 @@ def test_version2_smoke_needs_no_assets(tmp_path):
             env=env,
         )
         assert out.returncode == 0, out.stderr
-        runs.append(tmp_path / name / "assembly2d" / "2.0.0+smoke")
+        runs.append(tmp_path / name / "assembly2d" / f"{versions.resolve(2).version}+smoke")
     assert (runs[0] / "MANIFEST").read_bytes() == (runs[1] / "MANIFEST").read_bytes()
     assert pipeline.verify(runs[0]) == []
     furniture = pd.read_parquet(runs[0] / "tables" / "furniture.parquet")
