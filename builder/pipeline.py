@@ -39,6 +39,7 @@ from builder.errors import Assembly2DError, ConfigError, DatasetError
 from builder.geometry import rng_for
 from builder.identity import Identity
 from builder.loading import load_furniture
+from builder.pairs import make_pairs
 from builder.store import TMP_PREFIX, atomic_write_bytes, atomic_write_text, sha256_file
 from builder.versions import FurnitureSpec, VersionConfig
 
@@ -99,9 +100,34 @@ def run_unit(spec: FurnitureSpec, shard: str, cfg: VersionConfig, root: str, ass
     lap("enumerate")
     files: list[Path] = []
 
+    # views (kept in memory: the pairs' difficulty compares drawings with them)
+    renderer = render.LineRenderer.from_furniture(f)
+    views, images = [], []
+    drawing = None
+    for az in camera.view_azimuths(spec.split)[:: cfg.view_step]:
+        img = renderer.render(camera.Camera(az, size=cfg.view_size))
+        png = render.encode_png(img)
+        rel = f"views/{spec.split}/{f.cls}/{f.id}/{az:03d}.png"
+        atomic_write_bytes(root / rel, png)
+        files.append(root / rel)
+        views.append({"view_id": f"{f.id}-az{az:03d}", "azimuth": az, "path": rel})
+        images.append(img)
+        drawing = png if drawing is None else drawing
+    lap("views")
+
+    # subtle negatives mined from every enumerated state; new ones join the states
+    tiering = None
+    all_states = list(e.states)
+    if cfg.tiers is not None:
+        from builder.pair_difficulty import UnitTiers
+
+        tiering = UnitTiers(cfg, spec, f, e, views, images)
+        all_states += tiering.mine()
+        lap("mining")
+
     # point clouds: one shard per furniture
     rows, stats, clouds = [], {}, {}
-    for s in e.states:
+    for s in all_states:
         pts, nrm = pointcloud.sample_state(
             f, s, cfg.n_points, rng=rng_for(cfg.seed, s.id, "points")
         )
@@ -124,22 +150,11 @@ def run_unit(spec: FurnitureSpec, shard: str, cfg: VersionConfig, root: str, ass
     # USD
     usd_dir = root / "usd" / f.id
     parts_path = usd.write_parts_layer(f, usd_dir / "parts.usda")
-    states_path = usd.write_states_layer(f, e.states, parts_path, usd_dir / "states.usda")
+    states_path = usd.write_states_layer(f, all_states, parts_path, usd_dir / "states.usda")
     files += [Path(parts_path), Path(states_path)]
     lap("usd")
-
-    # views
-    renderer = render.LineRenderer.from_furniture(f)
-    views = []
-    drawing = None
-    for az in camera.view_azimuths(spec.split)[:: cfg.view_step]:
-        png = render.encode_png(renderer.render(camera.Camera(az, size=cfg.view_size)))
-        rel = f"views/{spec.split}/{f.cls}/{f.id}/{az:03d}.png"
-        atomic_write_bytes(root / rel, png)
-        files.append(root / rel)
-        views.append({"view_id": f"{f.id}-az{az:03d}", "azimuth": az, "path": rel})
-        drawing = png if drawing is None else drawing
-    lap("views")
+    difficulty = tiering.measure(clouds) if tiering is not None else {}
+    lap("difficulty")
 
     # MCAP: the correct assembly order, step by step
     order = assembly_order(f, e.complete)
@@ -155,7 +170,8 @@ def run_unit(spec: FurnitureSpec, shard: str, cfg: VersionConfig, root: str, ass
     lap("mcap")
 
     states = []
-    for i, s in enumerate(e.states):
+    n_kept = len(e.states)
+    for i, s in enumerate(all_states):
         states.append(
             {
                 "state_id": s.id,
@@ -168,8 +184,11 @@ def run_unit(spec: FurnitureSpec, shard: str, cfg: VersionConfig, root: str, ass
                 "usd_prim": usd.state_prim_path(f.id, s.id),
                 "pointcloud_row": i,
                 "stats": stats[s.id],
+                # beyond the cap, for the subtle tier: not in the capped pools of pairs
+                "mined": i >= n_kept,
             }
         )
+    counts = {**e.counts, "mined_states": len(all_states) - n_kept}
     return {
         "furniture_id": f.id,
         "class": f.cls,
@@ -181,11 +200,12 @@ def run_unit(spec: FurnitureSpec, shard: str, cfg: VersionConfig, root: str, ass
         "source_kind": spec.source,
         "license": f.license,
         "source_files": f.source_files,
-        "counts": e.counts,
+        "counts": counts,
         "pointcloud_path": shard,
         "usd_path": f"usd/{f.id}/states.usda",
         "states": states,
         "views": views,
+        "difficulty": difficulty,
         "files": {str(p.relative_to(root)): sha256_file(p) for p in files},
         "seconds": seconds,
     }
@@ -413,115 +433,6 @@ def _write_table(root: Path, name: str, rows: list[dict]) -> None:
     os.replace(tmp, path)
 
 
-def make_pairs(cfg: VersionConfig, records: list[dict]) -> list[dict]:
-    """Balanced benchmark pairs per split, negatives stratified by kind, with a hard tier.
-
-    For each drawn furniture F: K negatives split evenly over ``incomplete``,
-    ``misassembled`` (F's states) and ``other_furniture`` (the complete state of
-    another furniture of F's class, same split first), and K positives (F's
-    complete state); each pair shows one of F's views, drawn at random. The hard
-    tier keeps negatives that have every part placed (misassembled) or are another
-    furniture, and whose cloud extent and spread are within ``hard_stat_tolerance``
-    of F's complete cloud, plus as many positives.
-    """
-    ok = [r for r in records if "error" not in r]
-    complete = {}
-    for r in ok:
-        c = next(s for s in r["states"] if s["kind"] == "complete")
-        complete[r["furniture_id"]] = (r, c)
-    pairs = []
-    tol = cfg.hard_stat_tolerance
-    for split in schema.SPLITS:
-        for r in sorted((r for r in ok if r["split"] == split), key=lambda r: r["furniture_id"]):
-            fid, cls = r["furniture_id"], r["class"]
-            rng = rng_for(cfg.seed, "pairs", split, fid)
-            k = cfg.pairs_per_furniture[split]
-            _, pos = complete[fid]
-            others = sorted(
-                (o for o in ok if o["class"] == cls and o["furniture_id"] != fid),
-                key=lambda o: (o["split"] != split, o["furniture_id"]),
-            )
-            same_split = [o for o in others if o["split"] == split]
-            others = same_split or others
-            pools = {
-                "incomplete": [(r, s) for s in r["states"] if s["kind"] == "incomplete"],
-                "misassembled": [(r, s) for s in r["states"] if s["kind"] == "misassembled"],
-                "other_furniture": [complete[o["furniture_id"]] for o in others],
-            }
-            quota = _split_quota(k, {kind: len(v) for kind, v in pools.items()})
-            negatives = []
-            for kind in ("incomplete", "misassembled", "other_furniture"):
-                pool = pools[kind]
-                if not quota[kind]:
-                    continue
-                # other furniture are few: repeat them (each pair still shows another view)
-                replace = kind == "other_furniture" and quota[kind] > len(pool)
-                idx = rng.choice(len(pool), size=quota[kind], replace=replace)
-                negatives += [(kind, *pool[i]) for i in np.sort(idx)]
-            views = r["views"]
-            pe, ps = pos["stats"]
-            rows = []
-            n_hard = 0
-            for j, (kind, rec, s) in enumerate(negatives):
-                e, sp = s["stats"]
-                full = kind == "other_furniture" or s["n_placed"] == rec["n_parts"]
-                hard = bool(full and abs(e / pe - 1) <= tol and abs(sp / ps - 1) <= tol)
-                n_hard += hard
-                v = views[int(rng.integers(len(views)))]
-                rows.append(
-                    (
-                        f"{split}-{fid}-n{j:05d}",
-                        v,
-                        s["state_id"],
-                        rec["furniture_id"],
-                        0,
-                        kind,
-                        hard,
-                    )
-                )
-            order = rng.permutation(len(views))
-            for j in range(len(negatives)):
-                v = views[int(order[j % len(views)])]
-                rows.append(
-                    (f"{split}-{fid}-p{j:05d}", v, pos["state_id"], fid, 1, "positive", j < n_hard)
-                )
-            for pid, v, sid, sfid, label, kind, hard in rows:
-                pairs.append(
-                    {
-                        "pair_id": pid,
-                        "split": split,
-                        "furniture_id": fid,
-                        "class": cls,
-                        "view_id": v["view_id"],
-                        "state_id": sid,
-                        "state_furniture_id": sfid,
-                        "label": label,
-                        "negative_kind": kind,
-                        "hard": hard,
-                    }
-                )
-    return sorted(pairs, key=lambda p: p["pair_id"])
-
-
-def _split_quota(k: int, sizes: dict[str, int]) -> dict[str, int]:
-    """``k`` items split evenly over kinds, capped by what each has (other furniture repeat)."""
-    caps = {kind: (k if kind == "other_furniture" and n else n) for kind, n in sizes.items()}
-    quota = dict.fromkeys(sizes, 0)
-    left = k
-    open_kinds = [kind for kind in sizes if caps[kind] > 0]
-    while left > 0 and open_kinds:
-        share = max(1, left // len(open_kinds))
-        for kind in list(open_kinds):
-            take = min(share, caps[kind] - quota[kind], left)
-            quota[kind] += take
-            left -= take
-            if quota[kind] >= caps[kind]:
-                open_kinds.remove(kind)
-            if left == 0:
-                break
-    return quota
-
-
 def finalize(cfg: VersionConfig, root: Path, records: list[dict]) -> dict:
     """Tables, pairs, dataset_info.json, card, croissant.json and MANIFEST."""
     from builder import card, croissant
@@ -587,7 +498,7 @@ def finalize(cfg: VersionConfig, root: Path, records: list[dict]) -> dict:
             f"({', '.join(removed[:3])}{', ...' if len(removed) > 3 else ''})",
             file=sys.stderr,
         )
-    pairs = make_pairs(cfg, ok)
+    pairs = make_pairs(cfg, ok, root)
     _write_table(root, "furniture", sorted(furniture_rows, key=lambda x: x["furniture_id"]))
     _write_table(root, "states", sorted(state_rows, key=lambda x: x["state_id"]))
     _write_table(root, "views", sorted(view_rows, key=lambda x: x["view_id"]))
@@ -602,6 +513,13 @@ def finalize(cfg: VersionConfig, root: Path, records: list[dict]) -> dict:
             "views": sum(len(r["views"]) for r in rs),
             "pairs": sum(1 for p in pairs if p["split"] == split),
             "hard_pairs": sum(1 for p in pairs if p["split"] == split and p["hard"]),
+            "subtle_negatives": sum(
+                1 for p in pairs if p["split"] == split and p["subtle"] and not p["label"]
+            ),
+            "ambiguous_negatives": sum(
+                1 for p in pairs if p["split"] == split and p["ambiguous"] and not p["label"]
+            ),
+            "mined_negatives": sum(1 for p in pairs if p["split"] == split and p["mined"]),
         }
     kinds = dict.fromkeys(schema.KINDS, 0)
     families = dict.fromkeys(schema.ERROR_FAMILIES, 0)

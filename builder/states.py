@@ -178,6 +178,10 @@ class Enumeration:
     counts: dict
     exhaustive: bool
     residuals: list[dict]
+    #: every enumerated negative before the cap (summaries: ``kind``, ``errors``,
+    #: ``node``) and the space that turns one into a state (``node.to_state(space)``)
+    pool: list = field(default_factory=list, repr=False)
+    space: object = field(default=None, repr=False)
     #: options tried (in all, per layer), seconds, budgets that stopped the search
     effort: dict = field(default_factory=dict)
 
@@ -332,7 +336,8 @@ def enumerate_states(
         "seconds": round(time.monotonic() - t_start, 3),
         "bounded_by": sorted(bounded_by),
     }
-    return Enumeration(f.id, final, counts, exhaustive, sp.residuals, effort)
+    return Enumeration(f.id, final, counts, exhaustive, sp.residuals, pool=negatives, space=sp,
+                       effort=effort)
 
 
 def _finish(sp: AssemblySpace, node: _Node) -> list[_Node]:

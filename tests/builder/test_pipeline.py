@@ -47,7 +47,10 @@ def test_layout_and_tables(smoke_dataset):
     assert states.state_id.is_unique
     per = states.groupby("furniture_id").kind.value_counts().unstack(fill_value=0)
     assert (per["complete"] == 1).all()
-    assert ((per["incomplete"] + per["misassembled"]) <= SMOKE.enumeration.cap).all()
+    info = json.loads((root / "dataset_info.json").read_text())
+    mined = pd.Series({f: c.get("mined_states", 0) for f, c in info["enumeration"].items()})
+    # the capped negatives plus the subtle ones mined beyond the cap
+    assert ((per["incomplete"] + per["misassembled"]) <= SMOKE.enumeration.cap + mined).all()
     # every state's cloud is where the table says
     for _, row in states.sample(10, random_state=0).iterrows():
         shard = pq.read_table(root / row.pointcloud_path)
@@ -80,9 +83,50 @@ def test_pairs_balanced_stratified_with_hard_tier(smoke_dataset):
     ).all()
 
 
+def test_pairs_difficulty_and_tiers(smoke_dataset):
+    pairs = pd.read_parquet(smoke_dataset / "tables" / "pairs.parquet")
+    tiers = SMOKE.tiers
+    neg, pos = pairs[pairs.label == 0], pairs[pairs.label == 1]
+    assert pos[["outline_iou", "line_f1", "chamfer"]].isna().all().all()
+    own = neg[neg.negative_kind != "other_furniture"]
+    assert own[["outline_iou", "line_f1", "chamfer"]].notna().all().all()
+    assert own.outline_iou.between(0, 1).all() and own.line_f1.between(0, 1).all()
+    measured = neg.dropna(subset=["outline_iou", "line_f1"])
+    want = (measured.outline_iou >= tiers.subtle_outline_iou - 1e-6) & (
+        measured.line_f1 <= tiers.subtle_line_f1 + 1e-6)
+    assert (measured.subtle == want).all()
+    assert (measured.ambiguous == (measured.line_f1 >= tiers.ambiguous_line_f1 - 1e-6)).all()
+    assert neg[neg.mined].subtle.all()
+    assert not pos.mined.any()
+    # as many positives as negatives in each tier, per drawn furniture
+    for _, g in pairs.groupby(["split", "furniture_id"]):
+        for tier in ("subtle", "ambiguous"):
+            n = int((g[tier] & (g.label == 0)).sum())
+            assert int((g[tier] & (g.label == 1)).sum()) == n
+    # the mined negatives follow the stratified ones (pair ids n00000... in order)
+    for _, g in neg.groupby(["split", "furniture_id"]):
+        ids = g.sort_values("pair_id")
+        assert not ids.mined.iloc[: (~ids.mined).sum()].any()
+
+
+@pytest.mark.slow
+def test_minor_version_keeps_the_previous_pairs(smoke_dataset, tmp_path):
+    """1.1.0 adds columns, states and mined pairs; the pairs of 1.0.0 stay as they were."""
+    old = pipeline.build(versions.resolve("1.0.0", "smoke"), out=tmp_path,
+                         assets=str(ikea_assets()), workers=2, progress=False)
+    a = pd.read_parquet(old / "tables" / "pairs.parquet")
+    b = pd.read_parquet(smoke_dataset / "tables" / "pairs.parquet").set_index("pair_id")
+    cols = ["view_id", "state_id", "label", "negative_kind", "hard"]
+    assert (b.loc[a.pair_id, cols].reset_index(drop=True) == a[cols]).all().all()
+    assert a[["outline_iou", "line_f1"]].isna().all().all() and not a.subtle.any()
+    sa = pd.read_parquet(old / "tables" / "states.parquet")
+    sb = pd.read_parquet(smoke_dataset / "tables" / "states.parquet").set_index("state_id")
+    assert (sb.loc[sa.state_id, "pointcloud_row"].to_numpy() == sa.pointcloud_row).all()
+
+
 def test_dataset_info_and_card(smoke_dataset):
     info = json.loads((smoke_dataset / "dataset_info.json").read_text())
-    assert info["version"] == "1.0.0+smoke"
+    assert info["version"] == f"{SMOKE.version}+smoke"
     assert info["release_notes"] and len(info["fingerprint"]) == 64
     for counts in info["enumeration"].values():
         assert counts["total_before_cap"] >= counts["total_after_cap"]
@@ -94,7 +138,7 @@ def test_dataset_info_and_card(smoke_dataset):
 
 def test_verify_intact_and_tampered(smoke_out, tmp_path):
     copy = tmp_path / "copy"
-    shutil.copytree(smoke_out / "assembly2d" / "1.0.0+smoke", copy)
+    shutil.copytree(smoke_out / "assembly2d" / f"{SMOKE.version}+smoke", copy)
     assert pipeline.verify(copy) == []
     assert _cli("verify", str(copy)).returncode == 0
     png = next((copy / "views").rglob("*.png"))
@@ -121,7 +165,8 @@ def test_same_manifest_with_one_worker(smoke_out, tmp_path):
     other = pipeline.build(
         SMOKE, out=tmp_path, assets=str(ikea_assets()), workers=1, progress=False
     )
-    _same_manifest(smoke_out / "assembly2d" / "1.0.0+smoke" / "MANIFEST", other / "MANIFEST")
+    mine = smoke_out / "assembly2d" / f"{SMOKE.version}+smoke"
+    _same_manifest(mine / "MANIFEST", other / "MANIFEST")
 
 
 def test_same_manifest_with_ray(smoke_out, tmp_path):
@@ -129,7 +174,8 @@ def test_same_manifest_with_ray(smoke_out, tmp_path):
     other = pipeline.build(
         SMOKE, out=tmp_path, assets=str(ikea_assets()), workers=2, executor="ray", progress=False
     )
-    _same_manifest(smoke_out / "assembly2d" / "1.0.0+smoke" / "MANIFEST", other / "MANIFEST")
+    mine = smoke_out / "assembly2d" / f"{SMOKE.version}+smoke"
+    _same_manifest(mine / "MANIFEST", other / "MANIFEST")
 
 
 def test_resume_after_sigkill(smoke_out, tmp_path):
@@ -154,7 +200,7 @@ def test_resume_after_sigkill(smoke_out, tmp_path):
     proc = subprocess.Popen(
         cmd, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True
     )
-    units = out / "assembly2d" / "1.0.0+smoke" / ".build" / "units"
+    units = out / "assembly2d" / f"{SMOKE.version}+smoke" / ".build" / "units"
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and not (
         units.is_dir() and len(list(units.glob("*.json"))) >= 2
@@ -162,19 +208,20 @@ def test_resume_after_sigkill(smoke_out, tmp_path):
         time.sleep(0.05)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
-    assert units.is_dir() and not (out / "assembly2d" / "1.0.0+smoke" / "MANIFEST").exists()
+    built = out / "assembly2d" / f"{SMOKE.version}+smoke"
+    assert units.is_dir() and not (built / "MANIFEST").exists()
     done = len(list(units.glob("*.json")))
     assert 1 <= done < len(SMOKE.furniture)
     assert _cli(*cmd[3:]).returncode == 0
     _same_manifest(
-        smoke_out / "assembly2d" / "1.0.0+smoke" / "MANIFEST",
-        out / "assembly2d" / "1.0.0+smoke" / "MANIFEST",
+        smoke_out / "assembly2d" / f"{SMOKE.version}+smoke" / "MANIFEST",
+        out / "assembly2d" / f"{SMOKE.version}+smoke" / "MANIFEST",
     )
-    assert not (out / "assembly2d" / "1.0.0+smoke" / ".build").exists()
+    assert not (out / "assembly2d" / f"{SMOKE.version}+smoke" / ".build").exists()
 
 
 def test_rebuild_of_complete_dataset_is_a_no_op(smoke_out):
-    root = smoke_out / "assembly2d" / "1.0.0+smoke"
+    root = smoke_out / "assembly2d" / f"{SMOKE.version}+smoke"
     before = (root / "MANIFEST").stat().st_mtime_ns
     pipeline.build(SMOKE, out=smoke_out, assets=str(ikea_assets()), progress=False)
     assert (root / "MANIFEST").stat().st_mtime_ns == before
@@ -274,7 +321,7 @@ def test_keep_going_records_failure(tmp_path):
     assert plain.returncode != 0 and "leg1.stl" in plain.stderr and "Traceback" not in plain.stderr
     kept = _cli(*args, "--keep-going")
     assert kept.returncode != 0  # the dataset is there, but the failure is not hidden
-    root = tmp_path / "out" / "assembly2d" / "1.0.0+custom"
+    root = tmp_path / "out" / "assembly2d" / f"{SMOKE.version}+custom"
     info = json.loads((root / "dataset_info.json").read_text())
     assert [f["furniture_id"] for f in info["failures"]] == ["table_lack_0825"]
     assert "leg1.stl" in info["failures"][0]["error"]
@@ -312,7 +359,7 @@ def test_version2_smoke_needs_no_assets(tmp_path):
             env=env,
         )
         assert out.returncode == 0, out.stderr
-        runs.append(tmp_path / name / "assembly2d" / "2.0.0+smoke")
+        runs.append(tmp_path / name / "assembly2d" / f"{versions.resolve(2).version}+smoke")
     assert (runs[0] / "MANIFEST").read_bytes() == (runs[1] / "MANIFEST").read_bytes()
     assert pipeline.verify(runs[0]) == []
     furniture = pd.read_parquet(runs[0] / "tables" / "furniture.parquet")
