@@ -19,8 +19,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from baselines.base import Baseline
 from benchmark.data import PairSet
+from benchmark.interfaces import Baseline
 from benchmark.progress import track
 from benchmark.registry import register_baseline
 from builder import camera, difficulty, render

@@ -330,7 +330,7 @@ def report(
         non-misassembled states): adds ``per_family`` to every breakdown.
     sources : (n,) object, optional
         Source of each drawn furniture (``ikea``, ``procedural``): adds ``per_source``
-        (each shaped like a ``per_class`` entry) when there are several.
+        (each shaped like a ``per_class`` entry; one entry when all share a source).
 
     Returns
     -------
@@ -364,7 +364,7 @@ def report(
                                       None if fam is None else fam[m])
             curves[f"{tier}_roc"] = roc_points(y[m], s[m])
         out = {**full, "hard": hard_part, "tiers": tiers, "curves": curves}
-        if sources is not None and len(set(sources)) > 1:
+        if sources is not None:
             src = np.asarray(sources, dtype=object)
             groups = frame["furniture_id"].to_numpy()
             out["per_source"] = {

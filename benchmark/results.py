@@ -17,7 +17,7 @@ Schema (``schema_version`` 1)::
     hard         {metrics, per_class, per_kind, per_family} (the hard tier)
     tiers        {subtle|ambiguous: {metrics, per_class, per_kind, per_family} or null}
                   (difficulty tiers of the pairs table; null where the pairs have none)
-    per_source   (pairs of several sources only) {ikea|procedural: <metrics>}
+    per_source   {ikea|procedural: <metrics>} by the drawn furniture's source (those present)
     privileged   true for a baseline that reads more than drawing and cloud (a ceiling)
     curves       {roc, hard_roc, subtle_roc, ambiguous_roc: {fpr, tpr}}
     samples      [{pair_id, label, negative_kind, hard, score}] (a fixed few per task)

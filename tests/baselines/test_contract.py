@@ -2,10 +2,11 @@
 scikit-learn's estimator checks: a new entry point gets them without writing a test.
 
 Per conformity baseline: it fits (when it trains) and predicts on the synthetic
-dataset, its scores are a finite ``(n,)`` array in [0, 1], its result record passes the
-results schema, and the same seed gives the same scores. Per policy: it acts on a
-procedural furniture (no assets needed) with valid actions only, its record passes the
-schema, and the same seed gives the same episodes. Trained ones are marked slow.
+dataset (a privileged one, which reads meshes, on the smoke build), its scores are a
+finite ``(n,)`` array in [0, 1], its result record passes the results schema, and the
+same seed gives the same scores. Per policy: it acts on a procedural furniture (no
+assets needed) with valid actions only, its record passes the schema, and the same
+seed gives the same episodes. Trained and privileged ones are marked slow.
 """
 
 from __future__ import annotations
@@ -28,8 +29,8 @@ def _params(kind: type):
     for name in BASELINES.names():
         cls = BASELINES.get(name)
         if issubclass(cls, kind):
-            marks = [pytest.mark.slow] if cls.trains else []
-            out.append(pytest.param(name, marks=marks, id=name))
+            slow = cls.trains or getattr(cls, "privileged", False)
+            out.append(pytest.param(name, marks=[pytest.mark.slow] if slow else [], id=name))
     return out
 
 
@@ -48,8 +49,13 @@ def test_every_entry_is_a_well_formed_class():
 
 
 @pytest.mark.parametrize("name", _params(Baseline))
-def test_conformity_baseline_contract(name, synthetic_data, tmp_path):
+def test_conformity_baseline_contract(name, synthetic_data, request, tmp_path):
     task = "conformity"
+    if getattr(BASELINES.get(name), "privileged", False):
+        # a privileged baseline reads what the synthetic data lacks (meshes): a real build
+        from benchmark.data import BenchmarkData
+
+        synthetic_data = BenchmarkData(request.getfixturevalue("smoke_dataset"))
     rec = runner.run_one(synthetic_data, task, name, 0, SMOKE, "cpu", results_dir=tmp_path,
                          predictions_dir=tmp_path / "predictions")
     validate(rec, name)

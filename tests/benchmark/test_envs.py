@@ -63,7 +63,7 @@ def test_make_by_id_with_assets_and_truncation():
                    max_steps=3, **SMALL)
     obs, info = env.reset(seed=0)
     assert set(obs) == {"nodes", "adjacency", "node_mask", "points", "goal"}
-    assert obs["points"].shape == (64, 6) and obs["goal"].shape == (64, 64)
+    assert obs["points"].shape == (64, 6) and obs["goal"].shape == (64, 64, 1)
     masked = int(np.flatnonzero(info["action_mask"] == 0)[0])
     for k in range(3):
         obs, r, term, trunc, info = env.step(masked)

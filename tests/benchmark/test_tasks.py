@@ -5,10 +5,10 @@ import pandas as pd
 import pyarrow.parquet as pq
 import pytest
 
-from benchmark import data as data_mod
 from benchmark.data import BenchmarkData, find_dataset
 from benchmark.registry import get_task
 from benchmark.tasks import hard_mask
+from builder import reader as reader_mod
 from builder.errors import DatasetError
 
 
@@ -67,7 +67,7 @@ def test_samples_and_clouds(synthetic_data, synthetic_root, monkeypatch):
     ps = get_task("conformity").pairs(synthetic_data, "test")
     reads = []
     real = pq.read_table
-    monkeypatch.setattr(data_mod.pq, "read_table",
+    monkeypatch.setattr(reader_mod.pq, "read_table",
                         lambda p, **kw: reads.append(str(p)) or real(p, **kw))
     samples = list(ps.iter_samples())
     shards = [r for r in reads if "pointclouds" in r]
