@@ -32,7 +32,7 @@ instead of training; ``resnet_weights`` a local torchvision ResNet18 state dict;
 ``point_weights`` a point encoder pretrained by :mod:`baselines.pretrain`.
 After a run, :meth:`AssembleRL2D.save_artifacts` writes the checkpoint
 (``<results>/models/<stem>/model.pt``) and its model card (``README.md`` beside it,
-from ``cards/model_card.md``).
+from ``baselines/templates/model_card.md``).
 """
 
 from __future__ import annotations
@@ -61,7 +61,8 @@ FOCAL_GAMMA = 2.0
 WEIGHT_DECAY = 0.01  # AdamW's default
 CHECKPOINT_FORMAT = "assembly2d.assemblerl2d"
 CHECKPOINT_VERSION = 1
-CARD_TEMPLATE = Path(__file__).resolve().parents[1] / "cards" / "model_card.md"
+#: Package data, read with importlib.resources (found in an installed package too).
+CARD_TEMPLATE = "templates/model_card.md"
 #: The thesis' reported figures (per class), shown next to ours in cards and leaderboard.
 THESIS_FIGURES = ("train accuracy > 95%, validation accuracy > 90%, "
                   "test ≈ 80% (bookcase and table)")
@@ -500,7 +501,7 @@ def curves_table(report: dict) -> str:
 
 def write_model_card(path: str | Path, model: AssembleRL2D, record: dict,
                      checkpoint: Path) -> Path:
-    """Fill ``cards/model_card.md`` for a trained (or loaded) model; written atomically."""
+    """Fill ``baselines/templates/model_card.md`` for a trained model; written atomically."""
     from builder.store import atomic_write_text
 
     rep = model.report or {}
@@ -552,7 +553,10 @@ def write_model_card(path: str | Path, model: AssembleRL2D, record: dict,
         "thesis": THESIS_FIGURES,
         "created": record["created"],
     }
-    text = string.Template(CARD_TEMPLATE.read_text()).substitute(values)
+    from importlib import resources
+
+    template = resources.files("baselines").joinpath(CARD_TEMPLATE).read_text(encoding="utf-8")
+    text = string.Template(template).substitute(values)
     return atomic_write_text(path, text)
 
 

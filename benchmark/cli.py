@@ -11,7 +11,7 @@ import json
 import sys
 from pathlib import Path
 
-from builder.errors import ConfigError, run_cli
+from builder.errors import AssetError, ConfigError, run_cli
 
 #: The hard tier is meant to defeat the bias probe (DESIGN: AUROC <= 0.6 there).
 BIAS_LIMIT = 0.6
@@ -103,10 +103,12 @@ def _split_runs(args, console) -> tuple[list, list, list, list]:
     asm_t = [t for t in tasks if kind[t] == "assembly"]
     conf_b = [b for b in baselines if bkind[b] == "conformity"]
     pols = [b for b in baselines if bkind[b] == "assembly"]
-    if asm_t and pols and args.tasks is None and assets_mod.resolve(args.assets, False) is None:
-        console.print("note: no IKEA assets (--assets, $ASSEMBLY2D_ASSETS): "
-                      f"skipping {', '.join(asm_t)}")
-        asm_t = []
+    if asm_t and pols and args.tasks is None:
+        try:  # fetches the pinned models when nothing local has them
+            assets_mod.resolve(args.assets)
+        except AssetError as exc:
+            console.print(f"note: {exc}: skipping {', '.join(asm_t)}")
+            asm_t = []
     if not ((conf_t and conf_b) or (asm_t and pols)):
         raise ConfigError(
             f"no baseline fits the tasks: tasks {', '.join(tasks)} "

@@ -1,4 +1,4 @@
-"""The dataset card: ``cards/dataset_card.md`` filled from ``dataset_info``.
+"""The dataset card: ``builder/templates/dataset_card.md`` filled from ``dataset_info``.
 
 The card is Hugging Face's ``README.md`` format (YAML front matter: license, task
 categories, tags, size category, ``configs`` pointing at the Parquet files) with the
@@ -26,13 +26,15 @@ import os
 import re
 import string
 import textwrap
+from importlib import resources
 from pathlib import Path
 
 from builder import camera, schema
 from builder.errors import DatasetError
 from builder.store import atomic_write_text
 
-TEMPLATE = Path(__file__).resolve().parents[1] / "cards" / "dataset_card.md"
+#: Package data (read with importlib.resources, so an installed package finds it too).
+TEMPLATE = "templates/dataset_card.md"
 REQUIRED = (
     "name",
     "version",
@@ -187,6 +189,23 @@ def camera_text(info: dict) -> str:
 
 
 # ---------------------------------------------------------------------- render
+def load_template(template: str | os.PathLike | None = None):
+    """``(path, text)`` of the card template (default: the package's own).
+
+    Raises
+    ------
+    DatasetError
+        The template cannot be read.
+    """
+    path = Path(template) if template is not None else resources.files("builder") / TEMPLATE
+    try:
+        return path, path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise DatasetError(
+            f"{path}: cannot read the dataset card template ({exc.strerror})"
+        ) from exc
+
+
 def render(info: dict, template: str | os.PathLike | None = None) -> str:
     """The card's Markdown for ``info`` (see the module docstring for the keys).
 
@@ -198,13 +217,7 @@ def render(info: dict, template: str | os.PathLike | None = None) -> str:
     missing = [k for k in REQUIRED if k not in info]
     if missing:
         raise DatasetError(f"dataset_info lacks {', '.join(missing)} (needed by the dataset card)")
-    path = Path(template) if template is not None else TEMPLATE
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise DatasetError(
-            f"{path}: cannot read the dataset card template ({exc.strerror})"
-        ) from exc
+    path, text = load_template(template)
     kinds = info["counts"].get("kind", {})
     config = info.get("config", {})
     version = str(info["version"])

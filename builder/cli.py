@@ -429,7 +429,11 @@ def parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("assets", help="fetch or locate the IKEA furniture assets")
     p.add_argument("action", choices=["fetch", "where"])
-    p.add_argument("--url", default=None, help="base URL (default: the pinned upstream commit)")
+    p.add_argument(
+        "--url",
+        default=None,
+        help="base URL (default: $ASSEMBLY2D_ASSETS_URL, else the pinned upstream commit)",
+    )
     p.add_argument("--dest", default=None, help="target folder (default: the cache)")
     p.add_argument("--furniture", nargs="*", help="only these furniture ids")
     _add_assets(p)
@@ -458,7 +462,7 @@ def parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     if getattr(args, "url", "") is None:
-        from builder.assets import UPSTREAM_BASE
+        from builder.assets import download_url
 
-        args.url = UPSTREAM_BASE
+        args.url = download_url()
     return run_cli(args.func, args)

@@ -237,10 +237,15 @@ def build(
 
     out = Path(out)
     check_out_dir(out)
+    from builder import card
+
+    card.load_template()  # a missing template fails now, not after the whole build
     if any(s.source == "ikea" for s in cfg.furniture):
         from builder import assets as assets_mod
 
-        assets = str(assets_mod.resolve(assets))
+        ikea_ids = [s.id for s in cfg.furniture if s.source == "ikea"]
+        # fetched here, once, when nothing local has them: workers then read a folder
+        assets = str(assets_mod.resolve(assets, furniture=ikea_ids))
     root = dataset_root(out, cfg)
     if (root / "MANIFEST").is_file() and not (root / BUILD_DIR).exists():
         if not verify(root):
@@ -508,10 +513,6 @@ def finalize(cfg: VersionConfig, root: Path, records: list[dict]) -> dict:
                 }
             )
     pairs = make_pairs(cfg, ok)
-    _write_table(root, "furniture", sorted(furniture_rows, key=lambda x: x["furniture_id"]))
-    _write_table(root, "states", sorted(state_rows, key=lambda x: x["state_id"]))
-    _write_table(root, "views", sorted(view_rows, key=lambda x: x["view_id"]))
-    _write_table(root, "pairs", pairs)
 
     splits = {}
     for split in schema.SPLITS:
@@ -553,8 +554,13 @@ def finalize(cfg: VersionConfig, root: Path, records: list[dict]) -> dict:
         "fingerprint": fingerprint(cfg, sources),
         "has_views": bool(view_rows),
     }
+    card_text = card.render(info)  # before any top-level file: a bad card writes nothing
+    _write_table(root, "furniture", sorted(furniture_rows, key=lambda x: x["furniture_id"]))
+    _write_table(root, "states", sorted(state_rows, key=lambda x: x["state_id"]))
+    _write_table(root, "views", sorted(view_rows, key=lambda x: x["view_id"]))
+    _write_table(root, "pairs", pairs)
     atomic_write_text(root / "dataset_info.json", json.dumps(info, indent=1, sort_keys=True) + "\n")
-    card.write_card(info, root / "README.md")
+    atomic_write_text(root / "README.md", card_text)
     croissant.write_croissant(
         info, _hashes(root, exclude=("croissant.json",)), root / "croissant.json"
     )
