@@ -266,6 +266,18 @@ def render(info: dict, template: str | os.PathLike | None = None) -> str:
         raise DatasetError(f"{path}: bad placeholder {exc} in the dataset card template") from exc
 
 
+_RAI_BLOCK = re.compile(r"<!-- rai:(\w+) -->\n(.*?)\n<!-- /rai -->", re.S)
+
+
+def datasheet_fields(card_text: str) -> dict[str, str]:
+    """The card's Datasheets passages marked ``<!-- rai:<field> -->``: field -> Markdown text.
+
+    The template marks which passages answer which Croissant RAI field
+    (``dataCollection``, ``dataBiases``...), so ``croissant.json`` says what the card says.
+    """
+    return {key: text.strip() for key, text in _RAI_BLOCK.findall(card_text)}
+
+
 def write_card(
     info: dict, path: str | os.PathLike, template: str | os.PathLike | None = None
 ) -> Path:

@@ -1,10 +1,13 @@
-"""MLCommons Croissant 1.0 metadata (``croissant.json``) of a built dataset.
+"""MLCommons Croissant 1.1 metadata (``croissant.json``) of a built dataset.
 
 Each index table is a ``cr:FileObject`` with its sha256, the point-cloud shards a
 ``cr:FileSet``, and each table a ``cr:RecordSet`` whose fields (names, types, list
-columns as ``repeated``) come from the pyarrow schemas of :mod:`builder.schema`,
-so the metadata cannot drift from the files. The output is deterministic: sorted
-keys, files in path order, no date but the version's frozen release date.
+columns as ``isArray`` with their ``arrayShape``, e.g. ``2048,3`` for points) come
+from the pyarrow schemas of :mod:`builder.schema`, so the metadata cannot drift from
+the files. The Responsible-AI fields (``rai:dataCollection``, ``rai:dataBiases``...)
+are the dataset card's Datasheets passages marked for them
+(:func:`builder.card.datasheet_fields`). The output is deterministic: sorted keys,
+files in path order, no date but the version's frozen release date.
 """
 
 from __future__ import annotations
@@ -21,17 +24,21 @@ from builder import schema
 from builder.errors import DatasetError
 from builder.store import atomic_write_text
 
-CONFORMS_TO = "http://mlcommons.org/croissant/1.0"
+CONFORMS_TO = "http://mlcommons.org/croissant/1.1"
 PARQUET = "application/x-parquet"
 #: SPDX ids to license URLs (Croissant wants a URL or a CreativeWork).
 LICENSE_URLS = {"mit": "https://opensource.org/licenses/MIT"}
+#: Who made the dataset (``dataset_info["creator"]`` overrides).
+CREATOR = {"@type": "sc:Organization", "name": "The assembly2d authors"}
 
 CONTEXT = {
     "@language": "en",
     "@vocab": "https://schema.org/",
+    "arrayShape": "cr:arrayShape",
     "citeAs": "cr:citeAs",
     "column": "cr:column",
     "conformsTo": "dct:conformsTo",
+    "containedIn": "cr:containedIn",
     "cr": "http://mlcommons.org/croissant/",
     "rai": "http://mlcommons.org/croissant/RAI/",
     "data": {"@id": "cr:data", "@type": "@json"},
@@ -46,6 +53,7 @@ CONTEXT = {
     "fileSet": "cr:fileSet",
     "format": "cr:format",
     "includes": "cr:includes",
+    "isArray": "cr:isArray",
     "isLiveDataset": "cr:isLiveDataset",
     "jsonPath": "cr:jsonPath",
     "key": "cr:key",
@@ -83,25 +91,30 @@ RECORD_SETS = {
 }
 
 
-def _data_type(t: pa.DataType) -> tuple[str, bool]:
-    """Croissant data type of an arrow type, and whether the field repeats (a list)."""
+def _data_type(t: pa.DataType) -> tuple[str, tuple[int, ...]]:
+    """Croissant data type of an arrow type and its array shape (``()``: a scalar).
+
+    Nested lists give one dimension each: their fixed size, or -1 when it varies.
+    """
     if pa.types.is_list(t) or pa.types.is_fixed_size_list(t) or pa.types.is_large_list(t):
-        return _data_type(t.value_type)[0], True
+        dtype, inner = _data_type(t.value_type)
+        size = t.list_size if pa.types.is_fixed_size_list(t) else -1
+        return dtype, (size, *inner)
     if pa.types.is_string(t) or pa.types.is_large_string(t):
-        return "sc:Text", False
+        return "sc:Text", ()
     if pa.types.is_boolean(t):
-        return "sc:Boolean", False
+        return "sc:Boolean", ()
     if pa.types.is_integer(t):
-        return "sc:Integer", False
+        return "sc:Integer", ()
     if pa.types.is_floating(t):
-        return "sc:Float", False
+        return "sc:Float", ()
     raise DatasetError(f"no Croissant data type for arrow type {t}")
 
 
 def _fields(record_set: str, table_schema: pa.Schema, source: dict) -> list[dict]:
     out = []
     for f in table_schema:
-        dtype, repeated = _data_type(f.type)
+        dtype, shape = _data_type(f.type)
         field = {
             "@type": "cr:Field",
             "@id": f"{record_set}/{f.name}",
@@ -110,14 +123,17 @@ def _fields(record_set: str, table_schema: pa.Schema, source: dict) -> list[dict
             "dataType": dtype,
             "source": dict(source, extract={"column": f.name}),
         }
-        if repeated:
-            field["repeated"] = True
+        if shape:
+            field["isArray"] = True
+            field["arrayShape"] = ",".join(str(n) for n in shape)
         out.append(field)
     return out
 
 
-def croissant_json(dataset_info: Mapping, files: Mapping[str, str]) -> dict:
-    """Croissant 1.0 JSON-LD of a dataset.
+def croissant_json(
+    dataset_info: Mapping, files: Mapping[str, str], card_text: str | None = None
+) -> dict:
+    """Croissant 1.1 JSON-LD of a dataset.
 
     Parameters
     ----------
@@ -127,6 +143,9 @@ def croissant_json(dataset_info: Mapping, files: Mapping[str, str]) -> dict:
     files : mapping of str to str
         Relative path -> sha256 (the MANIFEST). ``tables/<name>.parquet`` become
         FileObjects and record sets; ``pointclouds/*.parquet`` a FileSet.
+    card_text : str, optional
+        The rendered dataset card (default: rendered from ``dataset_info``); its
+        marked Datasheets passages fill the ``rai:`` fields.
 
     Raises
     ------
@@ -206,13 +225,26 @@ def croissant_json(dataset_info: Mapping, files: Mapping[str, str]) -> dict:
         "datePublished": str(dataset_info["release_date"]),
         "license": LICENSE_URLS.get(license_id.lower(), license_id),
         "keywords": ["furniture assembly", "point clouds", "OpenUSD", "2D-3D conformity"],
-        "isBasedOn": [s["url"] for s in dataset_info.get("sources", ()) if s.get("url")],
+        # web addresses only: a generator in this repository is named in the card instead
+        "isBasedOn": [
+            s["url"]
+            for s in dataset_info.get("sources", ())
+            if str(s.get("url", "")).startswith(("https://", "http://"))
+        ],
+        "creator": dataset_info.get("creator") or CREATOR,
+        "url": dataset_info.get("url") or schema.HOMEPAGE,
         "distribution": distribution,
         "recordSet": record_sets,
     }
-    if dataset_info.get("url"):
-        out["url"] = dataset_info["url"]
     out["citeAs"] = dataset_info.get("citation") or _citation(dataset_info)
+    if card_text is None:
+        from builder import card
+
+        card_text = card.render(dict(dataset_info))
+    from builder.card import datasheet_fields
+
+    for key, text in sorted(datasheet_fields(card_text).items()):
+        out[f"rai:{key}"] = text
     # a deep copy: consumers (mlcroissant among them) may mutate the document, and it
     # must not share dicts with module constants such as CONTEXT
     return copy.deepcopy(out)
@@ -234,7 +266,10 @@ def dumps(doc: Mapping) -> str:
 
 
 def write_croissant(
-    dataset_info: Mapping, files: Mapping[str, str], path: str | os.PathLike
+    dataset_info: Mapping,
+    files: Mapping[str, str],
+    path: str | os.PathLike,
+    card_text: str | None = None,
 ) -> Path:
     """Write ``croissant.json`` atomically."""
-    return atomic_write_text(path, dumps(croissant_json(dataset_info, files)))
+    return atomic_write_text(path, dumps(croissant_json(dataset_info, files, card_text)))

@@ -562,7 +562,7 @@ def finalize(cfg: VersionConfig, root: Path, records: list[dict]) -> dict:
     atomic_write_text(root / "dataset_info.json", json.dumps(info, indent=1, sort_keys=True) + "\n")
     atomic_write_text(root / "README.md", card_text)
     croissant.write_croissant(
-        info, _hashes(root, exclude=("croissant.json",)), root / "croissant.json"
+        info, _hashes(root, exclude=("croissant.json",)), root / "croissant.json", card_text
     )
     write_manifest(root)
     return info

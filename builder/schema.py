@@ -25,6 +25,9 @@ from __future__ import annotations
 import pyarrow as pa
 
 NAME = "assembly2d"
+#: Where the dataset is published (Croissant's ``url``; the Hugging Face Hub repository
+#: that ``python -m builder export-hf`` output is meant for).
+HOMEPAGE = "https://huggingface.co/datasets/assembly2d/assembly2d"
 N_POINTS = 2048
 SPLITS = ("train", "val", "test")
 KINDS = ("complete", "incomplete", "misassembled")

@@ -53,6 +53,9 @@ def test_installed_package_builds_and_evaluates_from_another_folder(tmp_path):
     (root,) = out.glob("assembly2d/*")
     assert (root / "MANIFEST").is_file() and not (root / ".build").exists()
     assert "## Motivation" in (root / "README.md").read_text()  # the packaged template
+    mlc = pytest.importorskip("mlcroissant")
+    meta = mlc.Dataset(jsonld=str(root / "croissant.json")).metadata
+    assert not meta.ctx.issues.errors and not meta.ctx.issues.warnings
 
     results = tmp_path / "results"
     evaluate = [
