@@ -287,7 +287,7 @@ class AssembleRL2D(Baseline):
         from benchmark.runner import cap_pairs
 
         try:
-            val = get_task(pairs.task).pairs(pairs.data, "val")
+            val = get_task(pairs.task).pairs(pairs.data, "validation")
         except DatasetError:
             return None  # no validation furniture (or one label only): no val curve
         val = cap_pairs(val, self.settings.val_pairs, rng_for("assemblerl2d-val", pairs.task))

@@ -83,7 +83,7 @@ ASSEMBLY = register_task(AssemblyTask(
 ASSEMBLY_THESIS = register_task(AssemblyTask(
     "assembly-thesis",
     "the assembly task on chair_ivar_0668 alone, the thesis' RL experiment",
-    THESIS, "val"))
+    THESIS, "validation"))
 
 
 # ----------------------------------------------------------------------- metrics

@@ -171,13 +171,8 @@ class BenchmarkData:
     # -------------------------------------------------------------------- tables
     def table(self, name: str) -> pd.DataFrame:
         """An index table (``furniture``, ``states``, ``views``, ``pairs``) as a DataFrame."""
-        path = self.root / "tables" / f"{name}.parquet"
-        if not path.is_file():
-            raise DatasetError(f"{path}: missing table")
-        try:
-            t = pq.read_table(path)
-        except (OSError, pa.ArrowException) as exc:
-            raise DatasetError(f"{path}: unreadable ({exc})") from None
+        path = self.root / "tables" / name
+        t = schema.read_table(self.root, name)  # either layout; split names of today
         missing = [f.name for f in schema.TABLES[name] if f.name not in t.column_names]
         if missing:
             raise DatasetError(f"{path}: missing columns {', '.join(missing)}")

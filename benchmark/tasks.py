@@ -37,7 +37,7 @@ import pandas as pd
 from benchmark.data import BenchmarkData, PairSet
 from benchmark.registry import register_task
 from builder import schema
-from builder.errors import DatasetError, UnknownNameError
+from builder.errors import DatasetError
 from builder.geometry import rng_for
 
 PAIR_COLUMNS = [f.name for f in schema.PAIRS]
@@ -71,8 +71,7 @@ class Task(abc.ABC):
 
     def pairs(self, data: BenchmarkData, split: str) -> PairSet:
         """The split's pairs as a :class:`PairSet`, validated, sorted by ``pair_id``, memoized."""
-        if split not in schema.SPLITS:
-            raise UnknownNameError("split", split, schema.SPLITS)
+        split = schema.split_name(split)  # "val" still means validation
         key = ("task", self.name, split)
         if key not in data.memo:
             frame = self.build(data, split)
@@ -147,7 +146,7 @@ class ConformityThesis(Task):
                 n = len(neg)
                 if n == 0:
                     continue
-                rng = rng_for("conformity-thesis", split, f)
+                rng = rng_for("conformity-thesis", schema.split_seed_key(split), f)
                 neg_views = views[rng.integers(0, len(views), n)]
                 pos_views = np.tile(rng.permutation(views), -(-n // len(views)))[:n]
                 own = (neg["furniture_id"] == f).to_numpy()

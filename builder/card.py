@@ -101,7 +101,7 @@ def size_category(n: int) -> str:
 
 
 def front_matter(info: dict) -> dict:
-    """The card's YAML metadata, with one ``datasets`` config per table."""
+    """The card's YAML metadata: one ``datasets`` config per table, each with its splits."""
     splits = [s for s in schema.SPLITS if s in info["splits"]]
     configs = [
         {
@@ -113,7 +113,12 @@ def front_matter(info: dict) -> dict:
     for table in ("states", "pairs", "views", "furniture"):
         if table == "views" and not info.get("has_views", True):
             continue
-        configs.append({"config_name": table, "data_files": f"tables/{table}.parquet"})
+        configs.append(
+            {
+                "config_name": table,
+                "data_files": [{"split": s, "path": schema.table_path(table, s)} for s in splits],
+            }
+        )
     return {
         "license": info["license"],
         "pretty_name": info.get("pretty_name", info["name"]),

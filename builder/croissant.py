@@ -141,8 +141,9 @@ def croissant_json(
         ``name``, ``version``, ``release_date``, ``license``, optional ``description``,
         ``url``, ``citation``, ``sources`` (as for the dataset card).
     files : mapping of str to str
-        Relative path -> sha256 (the MANIFEST). ``tables/<name>.parquet`` become
-        FileObjects and record sets; ``pointclouds/*.parquet`` a FileSet.
+        Relative path -> sha256 (the MANIFEST). ``tables/<name>/<split>.parquet``
+        become FileObjects, each table a FileSet and a record set;
+        ``pointclouds/*.parquet`` a FileSet.
     card_text : str, optional
         The rendered dataset card (default: rendered from ``dataset_info``); its
         marked Datasheets passages fill the ``rai:`` fields.
@@ -160,17 +161,30 @@ def croissant_json(
     distribution: list[dict] = []
     record_sets: list[dict] = []
     for table, (table_schema, key, description) in RECORD_SETS.items():
-        path = f"tables/{table}.parquet"
-        if path not in files:
+        paths = [schema.table_path(table, s) for s in schema.SPLITS]
+        paths = [p for p in paths if p in files]
+        if not paths:
             continue
+        for path in paths:  # each split's file with its hash
+            distribution.append(
+                {
+                    "@type": "cr:FileObject",
+                    "@id": path,
+                    "name": path,
+                    "contentUrl": path,
+                    "encodingFormat": PARQUET,
+                    "sha256": files[path],
+                }
+            )
+        # the records of every split: a FileSet over the table's folder
         distribution.append(
             {
-                "@type": "cr:FileObject",
-                "@id": path,
-                "name": path,
-                "contentUrl": path,
+                "@type": "cr:FileSet",
+                "@id": f"{table}-files",
+                "name": f"{table}-files",
+                "description": f"The {table} table, one Parquet file per split.",
                 "encodingFormat": PARQUET,
-                "sha256": files[path],
+                "includes": f"tables/{table}/*.parquet",
             }
         )
         record_sets.append(
@@ -180,7 +194,7 @@ def croissant_json(
                 "name": table,
                 "description": description,
                 "key": {"@id": f"{table}/{key}"},
-                "field": _fields(table, table_schema, {"fileObject": {"@id": path}}),
+                "field": _fields(table, table_schema, {"fileSet": {"@id": f"{table}-files"}}),
             }
         )
     if any(p.startswith("pointclouds/") and p.endswith(".parquet") for p in files):

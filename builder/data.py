@@ -1,11 +1,11 @@
 """Loaders for consumers of a built dataset: torch ``Dataset`` classes.
 
 >>> from builder.data import PairsDataset, StatesDataset
->>> pairs = PairsDataset("data/assembly2d/1.0.0", split="train")
+>>> pairs = PairsDataset("data/assembly2d/1.1.0", split="train")
 >>> item = pairs[0]   # {"image": (256, 256) uint8, "points": (2048, 3) float32, ...}
 
 Views also form a ``torchvision.datasets.ImageFolder`` tree:
-``ImageFolder("data/assembly2d/1.0.0/views/train")`` gives one class per furniture class.
+``ImageFolder("data/assembly2d/1.1.0/views/train")`` gives one class per furniture class.
 """
 
 from __future__ import annotations
@@ -24,8 +24,8 @@ from builder.errors import DatasetError
 
 def _root(root: str | Path) -> Path:
     root = Path(root)
-    if not (root / "tables" / "states.parquet").is_file():
-        raise DatasetError(f"{root}: not a built dataset (no tables/states.parquet)")
+    if not schema.table_paths(root, "states"):
+        raise DatasetError(f"{root}: not a built dataset (no tables/states)")
     return root
 
 
@@ -64,8 +64,10 @@ class StatesDataset(Dataset):
 
     def __init__(self, root: str | Path, split: str | None = None):
         self.root = _root(root)
-        states = pd.read_parquet(self.root / "tables" / "states.parquet")
-        self.states = states if split is None else states[states.split == split]
+        states = schema.read_table(self.root, "states").to_pandas()
+        if split is not None:
+            states = states[states.split == schema.split_name(split)]
+        self.states = states
         self.states = self.states.reset_index(drop=True)
         self._clouds = _Clouds(self.root, self.states)
 
@@ -91,7 +93,7 @@ class PairsDataset(Dataset):
     Parameters
     ----------
     root : dataset folder
-    split : ``train``, ``val`` or ``test``
+    split : ``train``, ``validation`` (alias ``val``) or ``test``
     hard : only the hard tier when True
 
     Items: ``{"pair_id", "label", "negative_kind", "image": (H, W) uint8,
@@ -103,12 +105,12 @@ class PairsDataset(Dataset):
 
         self._cv2 = cv2
         self.root = _root(root)
-        pairs = pd.read_parquet(self.root / "tables" / "pairs.parquet")
-        pairs = pairs[pairs.split == split]
+        pairs = schema.read_table(self.root, "pairs").to_pandas()
+        pairs = pairs[pairs.split == schema.split_name(split)]
         self.pairs = (pairs[pairs.hard] if hard else pairs).reset_index(drop=True)
-        views = pd.read_parquet(self.root / "tables" / "views.parquet")
+        views = schema.read_table(self.root, "views").to_pandas()
         self.view_path = dict(zip(views.view_id, views.path, strict=True))
-        states = pd.read_parquet(self.root / "tables" / "states.parquet")
+        states = schema.read_table(self.root, "states").to_pandas()
         self._clouds = _Clouds(self.root, states)
         self._images: dict[str, np.ndarray] = {}
 

@@ -337,13 +337,15 @@ def _execute_ray(args: list[tuple], workers: int, address: str | None) -> Iterab
 
 # --------------------------------------------------------------------- finalize
 def _write_table(root: Path, name: str, rows: list[dict]) -> None:
+    """One Parquet file per split (``tables/<name>/<split>.parquet``), rows in given order."""
     sch = schema.TABLES[name]
-    table = pa.Table.from_pylist(rows, schema=sch)
-    path = root / "tables" / f"{name}.parquet"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f"{TMP_PREFIX}{path.name}")
-    pq.write_table(table, tmp, compression="zstd", row_group_size=65536, write_statistics=True)
-    os.replace(tmp, path)
+    for split in schema.SPLITS:
+        table = pa.Table.from_pylist([r for r in rows if r["split"] == split], schema=sch)
+        path = root / schema.table_path(name, split)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f"{TMP_PREFIX}{path.name}")
+        pq.write_table(table, tmp, compression="zstd", row_group_size=65536, write_statistics=True)
+        os.replace(tmp, path)
 
 
 def make_pairs(cfg: VersionConfig, records: list[dict]) -> list[dict]:
@@ -367,7 +369,7 @@ def make_pairs(cfg: VersionConfig, records: list[dict]) -> list[dict]:
     for split in schema.SPLITS:
         for r in sorted((r for r in ok if r["split"] == split), key=lambda r: r["furniture_id"]):
             fid, cls = r["furniture_id"], r["class"]
-            rng = rng_for(cfg.seed, "pairs", split, fid)
+            rng = rng_for(cfg.seed, "pairs", schema.split_seed_key(split), fid)
             k = cfg.pairs_per_furniture[split]
             _, pos = complete[fid]
             others = sorted(
@@ -635,16 +637,19 @@ def verify(root: str | os.PathLike) -> list[str]:
     for rel in sorted(set(listed) & present):
         if sha256_file(root / rel) != listed[rel]:
             problems.append(f"{root / rel}: changed (sha256 differs from MANIFEST)")
-    for name, sch in schema.TABLES.items():
-        p = root / "tables" / f"{name}.parquet"
-        if p.is_file() and f"tables/{name}.parquet" in listed:
-            try:
-                got = pq.read_schema(p)
-            except Exception as exc:  # corrupt parquet: report, don't crash
-                problems.append(f"{p}: unreadable parquet ({exc})")
-                continue
-            if not got.remove_metadata().equals(sch):
-                problems.append(f"{p}: schema differs from builder.schema.{name.upper()}")
+    for rel in sorted(r for r in set(listed) & present if r.startswith("tables/")):
+        name = rel.split("/")[1].removesuffix(".parquet")  # tables/<name>[/<split>].parquet
+        sch = schema.TABLES.get(name)
+        if sch is None or not rel.endswith(".parquet"):
+            continue
+        p = root / rel
+        try:
+            got = pq.read_schema(p)
+        except Exception as exc:  # corrupt parquet: report, don't crash
+            problems.append(f"{p}: unreadable parquet ({exc})")
+            continue
+        if not got.remove_metadata().equals(sch):
+            problems.append(f"{p}: schema differs from builder.schema.{name.upper()}")
     for rel in sorted(r for r in present if r.startswith("pointclouds/")):
         try:
             got = pq.read_schema(root / rel)

@@ -6,10 +6,10 @@ A version lands in ``OUT/assembly2d/<version>/``::
     MANIFEST                   "<sha256>  <relative path>" per file, sorted by path
     README.md                  dataset card (Hugging Face YAML front matter + datasheet)
     croissant.json             MLCommons Croissant metadata
-    tables/furniture.parquet   FURNITURE
-    tables/states.parquet      STATES
-    tables/views.parquet       VIEWS
-    tables/pairs.parquet       PAIRS (benchmark pairs for every split)
+    tables/furniture/<split>.parquet   FURNITURE, one file per split (train, validation, test)
+    tables/states/<split>.parquet      STATES
+    tables/views/<split>.parquet       VIEWS
+    tables/pairs/<split>.parquet       PAIRS (the benchmark pairs of the split)
     pointclouds/<split>-<iiiii>-of-<nnnnn>.parquet   POINTCLOUDS, one row per state
     usd/<furniture>/parts.usda      one Mesh prim per part
     usd/<furniture>/states.usda     one prim per state referencing the parts
@@ -18,9 +18,16 @@ A version lands in ``OUT/assembly2d/<version>/``::
 
 Every state's point cloud is in the normalized frame of its *complete* furniture
 (:attr:`builder.furniture.Furniture.normalization`).
+
+Versions 1.0.0 and 2.0.0 named the validation split ``val`` and kept each table in one
+file (``tables/<name>.parquet``); :func:`read_table` reads both layouts and gives
+split names of today.
 """
 
 from __future__ import annotations
+
+import os
+from pathlib import Path
 
 import pyarrow as pa
 
@@ -29,7 +36,9 @@ NAME = "assembly2d"
 #: that ``python -m builder export-hf`` output is meant for).
 HOMEPAGE = "https://huggingface.co/datasets/assembly2d/assembly2d"
 N_POINTS = 2048
-SPLITS = ("train", "val", "test")
+SPLITS = ("train", "validation", "test")  # Hugging Face's split names
+#: Older split names, still accepted as input (versions 1.0.0 and 2.0.0 wrote "val").
+SPLIT_ALIASES = {"val": "validation"}
 KINDS = ("complete", "incomplete", "misassembled")
 ERROR_FAMILIES = ("wrong_angle", "wrong_site", "wrong_face", "wrong_end")
 #: Negative kinds in the pairs table; "positive" marks label-1 pairs.
@@ -107,3 +116,75 @@ PAIRS = pa.schema(
 )
 
 TABLES = {"furniture": FURNITURE, "states": STATES, "views": VIEWS, "pairs": PAIRS}
+
+
+def split_name(name: str) -> str:
+    """The split called ``name`` (``val`` is ``validation``).
+
+    Raises
+    ------
+    UnknownNameError
+        Not a split.
+    """
+    name = SPLIT_ALIASES.get(name, name)
+    if name not in SPLITS:
+        from builder.errors import UnknownNameError
+
+        raise UnknownNameError("split", name, SPLITS)
+    return name
+
+
+def split_seed_key(split: str) -> str:
+    """The name a split's random streams are keyed by: ``val`` for validation.
+
+    Keeps the draws of 1.0.0, so renaming the split changed no record.
+    """
+    return {v: k for k, v in SPLIT_ALIASES.items()}.get(split, split)
+
+
+def table_path(name: str, split: str) -> str:
+    """Relative path of one split's file of index table ``name``."""
+    return f"tables/{name}/{split}.parquet"
+
+
+def table_paths(root: str | os.PathLike, name: str) -> list[Path]:
+    """The files of index table ``name`` in a built dataset, in split order.
+
+    A 1.0.0 / 2.0.0 build has one file, ``tables/<name>.parquet``; later builds one per
+    split. Missing files are left out (the caller says what is missing).
+    """
+    root = Path(root)
+    per_split = [root / table_path(name, s) for s in SPLITS]
+    if any(p.is_file() for p in per_split):
+        return [p for p in per_split if p.is_file()]
+    single = root / "tables" / f"{name}.parquet"
+    return [single] if single.is_file() else []
+
+
+def read_table(root: str | os.PathLike, name: str) -> pa.Table:
+    """Index table ``name`` of a built dataset, all splits, split names of today.
+
+    Raises
+    ------
+    DatasetError
+        The table is missing or unreadable.
+    """
+    import pyarrow.parquet as pq
+
+    from builder.errors import DatasetError
+
+    paths = table_paths(root, name)
+    if not paths:
+        raise DatasetError(f"{Path(root) / 'tables' / name}: missing table")
+    try:
+        parts = [pq.read_table(p) for p in paths]
+    except (OSError, pa.ArrowException) as exc:
+        raise DatasetError(f"{paths[0]}: unreadable ({exc})") from None
+    table = pa.concat_tables(parts, promote_options="default") if len(parts) > 1 else parts[0]
+    older = paths[0].parent.name == "tables"  # one file per table: a 1.0.0 / 2.0.0 build
+    if older and "split" in table.column_names:
+        col = table["split"].to_pylist()
+        i = table.column_names.index("split")
+        renamed = [SPLIT_ALIASES.get(v, v) for v in col]
+        table = table.set_column(i, table.schema.field(i), pa.array(renamed, pa.string()))
+    return table

@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
+from builder import schema
 from builder.assembly import EnumerationConfig
 from builder.errors import ConfigError, UnknownNameError
 
@@ -44,6 +45,8 @@ class VersionConfig:
     hard_stat_tolerance: float = 0.15  # hard tier: extent and spread within this ratio
     notes: tuple[str, ...] = ()
     profile: str = ""
+    #: set on versions whose layout a later one replaced: they no longer build
+    superseded_by: str = ""
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
@@ -56,9 +59,9 @@ class VersionConfig:
         return self.enumeration
 
     def splits(self) -> dict[str, list[FurnitureSpec]]:
-        out: dict[str, list[FurnitureSpec]] = {"train": [], "val": [], "test": []}
+        out: dict[str, list[FurnitureSpec]] = {s: [] for s in schema.SPLITS}
         for f in self.furniture:
-            out[f.split].append(f)
+            out[schema.split_name(f.split)].append(f)
         return out
 
 
@@ -104,6 +107,34 @@ V1_0_0 = VersionConfig(
         "The thesis' Tables 4.2 and 4.4 disagree on some splits; Table 4.2 is followed.",
     ),
 )
+
+LAYOUT_1_1 = (
+    "Layout for Hugging Face (no record changed: same states, points, drawings and pairs; "
+    "random draws are keyed as before): the validation split is named `validation` (was "
+    "`val`) in split columns, pair ids, `views/validation/` and `pointclouds/validation-*`; "
+    "each index table is one Parquet file per split, `tables/<table>/<split>.parquet` (was "
+    "`tables/<table>.parquet`), so every card config has train/validation/test splits; "
+    "croissant.json is Croissant 1.1 with creator, url, array shapes and the card's RAI "
+    "fields."
+)
+
+
+def _relayout(cfg: VersionConfig, version: str, release_date: str) -> VersionConfig:
+    """``cfg`` with split names of today: the same furniture, seeds and counts."""
+    return dataclasses.replace(
+        cfg,
+        version=version,
+        release_date=release_date,
+        release_notes=f"{cfg.release_notes}\n\n{version}: {LAYOUT_1_1}",
+        furniture=tuple(
+            dataclasses.replace(f, split=schema.split_name(f.split)) for f in cfg.furniture
+        ),
+        pairs_per_furniture={schema.split_name(k): v for k, v in cfg.pairs_per_furniture.items()},
+    )
+
+
+V1_1_0 = _relayout(V1_0_0, "1.1.0", "2026-12-15")
+V1_0_0 = dataclasses.replace(V1_0_0, superseded_by="1.1.0")
 
 PROCEDURAL_PER_CLASS = 100
 
@@ -151,7 +182,16 @@ def _v2() -> VersionConfig:
     )
 
 
-VERSIONS: dict[str, VersionConfig] = {v.version: v for v in (V1_0_0, _v2())}
+_V2_0_0 = _v2()
+VERSIONS: dict[str, VersionConfig] = {
+    v.version: v
+    for v in (
+        V1_0_0,
+        V1_1_0,
+        dataclasses.replace(_V2_0_0, superseded_by="2.1.0"),
+        _relayout(_V2_0_0, "2.1.0", "2026-12-15"),
+    )
+}
 
 #: Small builds for tests and quick looks, per major version.
 PROFILES = {
@@ -166,7 +206,7 @@ PROFILES = {
             ),
             "cap": 40,
             "view_step": 30,
-            "pairs": {"train": 40, "val": 20, "test": 20},
+            "pairs": {"train": 40, "validation": 20, "test": 20},
         },
         # generated furniture only: builds with no assets at all
         2: {
@@ -177,7 +217,7 @@ PROFILES = {
             ),
             "cap": 20,
             "view_step": 30,
-            "pairs": {"train": 20, "val": 10, "test": 10},
+            "pairs": {"train": 20, "validation": 10, "test": 10},
         },
     },
     # every generated furniture of the version, no IKEA assets needed
@@ -203,6 +243,11 @@ def resolve(version: str | int, profile: str | None = None) -> VersionConfig:
     if not matches:
         raise UnknownNameError("dataset version", text, VERSIONS)
     cfg = VERSIONS[max(matches, key=_key)]
+    if cfg.superseded_by:
+        raise ConfigError(
+            f"version {cfg.version} is superseded by {cfg.superseded_by} (the same records in "
+            f"a new layout); build --version {cfg.superseded_by}"
+        )
     if not profile:
         return cfg
     major = int(cfg.version.split(".")[0])

@@ -22,5 +22,5 @@ def smoke_out(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="session")
 def smoke_dataset(smoke_out) -> Path:
-    """The built smoke dataset folder (``OUT/assembly2d/1.0.0+smoke``)."""
-    return smoke_out / "assembly2d" / "1.0.0+smoke"
+    """The built smoke dataset folder (``OUT/assembly2d/1.1.0+smoke``)."""
+    return smoke_out / "assembly2d" / "1.1.0+smoke"

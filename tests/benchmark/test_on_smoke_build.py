@@ -6,9 +6,8 @@ import csv
 import io
 import json
 
-import pandas as pd
-
 from benchmark.cli import main
+from builder import schema
 
 
 def test_evaluate_and_leaderboard_on_real_build(smoke_dataset, tmp_path, capsys):
@@ -31,7 +30,7 @@ def test_evaluate_and_leaderboard_on_real_build(smoke_dataset, tmp_path, capsys)
     files = sorted(p.name for p in results.glob("*.json"))
     assert "conformity__silhouette__seed0.json" in files
     rec = json.loads((results / "conformity__random__seed0.json").read_text())
-    assert rec["dataset"]["version"] == "1.0.0+smoke"
+    assert rec["dataset"]["version"] == "1.1.0+smoke"
     for key in ("accuracy", "balanced_accuracy", "auroc", "average_precision", "f1"):
         assert 0.0 <= rec["metrics"][key]["value"] <= 1.0
     # an outside model that is the random baseline scores exactly like it
@@ -65,6 +64,6 @@ def test_evaluate_and_leaderboard_on_real_build(smoke_dataset, tmp_path, capsys)
 
 
 def test_pairs_cover_the_test_split(smoke_dataset):
-    pairs = pd.read_parquet(smoke_dataset / "tables" / "pairs.parquet")
+    pairs = schema.read_table(smoke_dataset, "pairs").to_pandas()
     test = pairs[pairs.split == "test"]
     assert len(test) > 0 and test.label.mean() == 0.5

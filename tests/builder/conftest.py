@@ -223,9 +223,11 @@ def write_mini_dataset(root: Path, f: Furniture) -> dict[str, str]:
         }
     ]
     for name, rows in (("states", state_rows), ("pairs", pair_rows), ("furniture", furniture_rows)):
-        (root / "tables").mkdir(parents=True, exist_ok=True)
-        table = pa.Table.from_pylist(rows, schema=schema.TABLES[name])
-        pq.write_table(table, root / "tables" / f"{name}.parquet")
+        for split in schema.SPLITS:  # one file per split, as the pipeline writes them
+            path = root / schema.table_path(name, split)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            part = [r for r in rows if r["split"] == split]
+            pq.write_table(pa.Table.from_pylist(part, schema=schema.TABLES[name]), path)
     return {
         p.relative_to(root).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
         for p in sorted(root.rglob("*.parquet"))

@@ -63,8 +63,10 @@ def test_datasets_loads_the_configs_of_the_card(tmp_path, monkeypatch):
     clouds = datasets.load_dataset(str(tmp_path / "ds"), "pointclouds", cache_dir=cache)
     assert set(clouds) == {"train", "test"} and clouds["train"].num_rows == 3
     assert len(clouds["test"][0]["points"]) == 2048
-    states = datasets.load_dataset(str(tmp_path / "ds"), "states", split="train", cache_dir=cache)
-    assert states.num_rows == 4 and set(states["split"]) == {"train", "test"}
+    states = datasets.load_dataset(str(tmp_path / "ds"), "states", cache_dir=cache)
+    assert set(states) == {"train", "test"}  # the splits of the build, not all in "train"
+    assert states["train"].num_rows == 3 and set(states["train"]["split"]) == {"train"}
+    assert states["test"].num_rows == 1 and set(states["test"]["split"]) == {"test"}
 
 
 def test_missing_keys_and_bad_templates_are_clear_errors(tmp_path):

@@ -20,7 +20,10 @@ def test_croissant_lists_tables_with_hashes_and_typed_fields(mini):
     assert doc["conformsTo"] == "http://mlcommons.org/croissant/1.1"
     assert doc["datePublished"] == "2025-06-01" and doc["version"] == "1.0.0"  # frozen date
     objects = {d["@id"]: d for d in doc["distribution"]}
-    assert objects["tables/states.parquet"]["sha256"] == files["tables/states.parquet"]
+    for split in ("train", "validation", "test"):
+        path = f"tables/states/{split}.parquet"
+        assert objects[path]["sha256"] == files[path]
+    assert objects["states-files"]["includes"] == "tables/states/*.parquet"
     assert objects["pointcloud-shards"]["includes"] == "pointclouds/*.parquet"
     sets = {r["@id"]: r for r in doc["recordSet"]}
     assert set(sets) == {"furniture", "states", "pairs", "pointclouds"}  # no views table here
@@ -110,7 +113,7 @@ def test_document_shares_nothing_with_module_state():
     """mlcroissant may mutate what it validates: later documents must not change."""
     from builder import croissant
 
-    info, files = dataset_info(), {"tables/states.parquet": "0" * 64}
+    info, files = dataset_info(), {"tables/states/train.parquet": "0" * 64}
     first = croissant.dumps(croissant.croissant_json(info, files))
     doc = croissant.croissant_json(info, files)
     doc["@context"]["extra"] = "mutated"

@@ -38,10 +38,14 @@ def test_layout_and_tables(smoke_dataset):
     for name in ("MANIFEST", "dataset_info.json", "README.md", "croissant.json"):
         assert (root / name).is_file()
     for name, sch in schema.TABLES.items():
-        t = pq.read_table(root / "tables" / f"{name}.parquet")
-        assert t.schema.remove_metadata().equals(sch)
-    states = pd.read_parquet(root / "tables" / "states.parquet")
-    furniture = pd.read_parquet(root / "tables" / "furniture.parquet")
+        for split in schema.SPLITS:  # one file per split, each with the table's schema
+            t = pq.read_table(root / "tables" / name / f"{split}.parquet")
+            assert t.schema.remove_metadata().equals(sch)
+            assert set(t.column("split").to_pylist()) <= {split}
+    assert not list(root.rglob("*val-*")) and not (root / "views" / "val").exists()
+    assert (root / "views" / "validation").is_dir()
+    states = schema.read_table(root, "states").to_pandas()
+    furniture = schema.read_table(root, "furniture").to_pandas()
     assert sorted(furniture.furniture_id) == sorted(f.id for f in SMOKE.furniture)
     assert states.state_id.is_unique
     per = states.groupby("furniture_id").kind.value_counts().unstack(fill_value=0)
@@ -51,14 +55,14 @@ def test_layout_and_tables(smoke_dataset):
     for _, row in states.sample(10, random_state=0).iterrows():
         shard = pq.read_table(root / row.pointcloud_path)
         assert shard.column("state_id")[row.pointcloud_row].as_py() == row.state_id
-    views = pd.read_parquet(root / "tables" / "views.parquet")
+    views = schema.read_table(root, "views").to_pandas()
     assert all((root / p).is_file() for p in views.path)
     test_views = views[views.split == "test"]
     assert sorted(test_views.azimuth.unique()) == list(range(0, 90, SMOKE.view_step))
 
 
 def test_pairs_balanced_stratified_with_hard_tier(smoke_dataset):
-    pairs = pd.read_parquet(smoke_dataset / "tables" / "pairs.parquet")
+    pairs = schema.read_table(smoke_dataset, "pairs").to_pandas()
     assert pairs.pair_id.is_unique
     for (_, fid), g in pairs.groupby(["split", "furniture_id"]):
         assert (g.label == 1).sum() == (g.label == 0).sum()
@@ -72,7 +76,7 @@ def test_pairs_balanced_stratified_with_hard_tier(smoke_dataset):
     assert pairs.hard.any()
     hard = pairs[pairs.hard & (pairs.label == 0)]
     assert set(hard.negative_kind) <= {"misassembled", "other_furniture"}
-    states = pd.read_parquet(smoke_dataset / "tables" / "states.parquet").set_index("state_id")
+    states = schema.read_table(smoke_dataset, "states").to_pandas().set_index("state_id")
     mis = hard[hard.negative_kind == "misassembled"]
     assert (
         states.loc[mis.state_id, "n_placed"].values == states.loc[mis.state_id, "n_parts"].values
@@ -81,7 +85,7 @@ def test_pairs_balanced_stratified_with_hard_tier(smoke_dataset):
 
 def test_dataset_info_and_card(smoke_dataset):
     info = json.loads((smoke_dataset / "dataset_info.json").read_text())
-    assert info["version"] == "1.0.0+smoke"
+    assert info["version"] == "1.1.0+smoke"
     assert info["release_notes"] and len(info["fingerprint"]) == 64
     for counts in info["enumeration"].values():
         assert counts["total_before_cap"] >= counts["total_after_cap"]
@@ -93,7 +97,7 @@ def test_dataset_info_and_card(smoke_dataset):
 
 def test_verify_intact_and_tampered(smoke_out, tmp_path):
     copy = tmp_path / "copy"
-    shutil.copytree(smoke_out / "assembly2d" / "1.0.0+smoke", copy)
+    shutil.copytree(smoke_out / "assembly2d" / "1.1.0+smoke", copy)
     assert pipeline.verify(copy) == []
     assert _cli("verify", str(copy)).returncode == 0
     png = next((copy / "views").rglob("*.png"))
@@ -120,7 +124,7 @@ def test_same_manifest_with_one_worker(smoke_out, tmp_path):
     other = pipeline.build(
         SMOKE, out=tmp_path, assets=str(ikea_assets()), workers=1, progress=False
     )
-    _same_manifest(smoke_out / "assembly2d" / "1.0.0+smoke" / "MANIFEST", other / "MANIFEST")
+    _same_manifest(smoke_out / "assembly2d" / "1.1.0+smoke" / "MANIFEST", other / "MANIFEST")
 
 
 def test_same_manifest_with_ray(smoke_out, tmp_path):
@@ -128,7 +132,7 @@ def test_same_manifest_with_ray(smoke_out, tmp_path):
     other = pipeline.build(
         SMOKE, out=tmp_path, assets=str(ikea_assets()), workers=2, executor="ray", progress=False
     )
-    _same_manifest(smoke_out / "assembly2d" / "1.0.0+smoke" / "MANIFEST", other / "MANIFEST")
+    _same_manifest(smoke_out / "assembly2d" / "1.1.0+smoke" / "MANIFEST", other / "MANIFEST")
 
 
 def test_resume_after_sigkill(smoke_out, tmp_path):
@@ -153,7 +157,7 @@ def test_resume_after_sigkill(smoke_out, tmp_path):
     proc = subprocess.Popen(
         cmd, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True
     )
-    units = out / "assembly2d" / "1.0.0+smoke" / ".build" / "units"
+    units = out / "assembly2d" / "1.1.0+smoke" / ".build" / "units"
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and not (
         units.is_dir() and len(list(units.glob("*.json"))) >= 2
@@ -161,19 +165,19 @@ def test_resume_after_sigkill(smoke_out, tmp_path):
         time.sleep(0.05)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
-    assert units.is_dir() and not (out / "assembly2d" / "1.0.0+smoke" / "MANIFEST").exists()
+    assert units.is_dir() and not (out / "assembly2d" / "1.1.0+smoke" / "MANIFEST").exists()
     done = len(list(units.glob("*.json")))
     assert 1 <= done < len(SMOKE.furniture)
     assert _cli(*cmd[3:]).returncode == 0
     _same_manifest(
-        smoke_out / "assembly2d" / "1.0.0+smoke" / "MANIFEST",
-        out / "assembly2d" / "1.0.0+smoke" / "MANIFEST",
+        smoke_out / "assembly2d" / "1.1.0+smoke" / "MANIFEST",
+        out / "assembly2d" / "1.1.0+smoke" / "MANIFEST",
     )
-    assert not (out / "assembly2d" / "1.0.0+smoke" / ".build").exists()
+    assert not (out / "assembly2d" / "1.1.0+smoke" / ".build").exists()
 
 
 def test_rebuild_of_complete_dataset_is_a_no_op(smoke_out):
-    root = smoke_out / "assembly2d" / "1.0.0+smoke"
+    root = smoke_out / "assembly2d" / "1.1.0+smoke"
     before = (root / "MANIFEST").stat().st_mtime_ns
     pipeline.build(SMOKE, out=smoke_out, assets=str(ikea_assets()), progress=False)
     assert (root / "MANIFEST").stat().st_mtime_ns == before
@@ -273,7 +277,7 @@ def test_keep_going_records_failure(tmp_path):
     assert plain.returncode != 0 and "leg1.stl" in plain.stderr and "Traceback" not in plain.stderr
     kept = _cli(*args, "--keep-going")
     assert kept.returncode != 0  # the dataset is there, but the failure is not hidden
-    root = tmp_path / "out" / "assembly2d" / "1.0.0+custom"
+    root = tmp_path / "out" / "assembly2d" / "1.1.0+custom"
     info = json.loads((root / "dataset_info.json").read_text())
     assert [f["furniture_id"] for f in info["failures"]] == ["table_lack_0825"]
     assert "leg1.stl" in info["failures"][0]["error"]
@@ -311,15 +315,15 @@ def test_version2_smoke_needs_no_assets(tmp_path):
             env=env,
         )
         assert out.returncode == 0, out.stderr
-        runs.append(tmp_path / name / "assembly2d" / "2.0.0+smoke")
+        runs.append(tmp_path / name / "assembly2d" / "2.1.0+smoke")
     assert (runs[0] / "MANIFEST").read_bytes() == (runs[1] / "MANIFEST").read_bytes()
     assert pipeline.verify(runs[0]) == []
-    furniture = pd.read_parquet(runs[0] / "tables" / "furniture.parquet")
-    assert set(furniture.split) == {"train", "val", "test"}
+    furniture = schema.read_table(runs[0], "furniture").to_pandas()
+    assert set(furniture.split) == {"train", "validation", "test"}
     assert furniture.furniture_id.str.contains("_proc_").all()
     info = json.loads((runs[0] / "dataset_info.json").read_text())
     assert any("procedural" in s["name"] for s in info["sources"])
-    states = pd.read_parquet(runs[0] / "tables" / "states.parquet")
+    states = schema.read_table(runs[0], "states").to_pandas()
     assert (states.groupby("furniture_id").kind.apply(lambda k: (k == "complete").sum()) == 1).all()
 
 
@@ -328,7 +332,7 @@ def test_built_usd_passes_compliance_and_export(smoke_dataset, tmp_path):
 
     from builder import usd
 
-    states = pd.read_parquet(smoke_dataset / "tables" / "states.parquet")
+    states = schema.read_table(smoke_dataset, "states").to_pandas()
     row = states[states.furniture_id == "chair_ivar_0668"].iloc[3]
     path = smoke_dataset / row.usd_path
     assert usd.check(path) == []
