@@ -397,6 +397,14 @@ def _cmd_export_usd(args) -> int:
     return 0
 
 
+def _cmd_export_hf(args) -> int:
+    from builder import hf
+
+    out = hf.export(args.data, args.out, progress=not args.quiet)
+    print(f"wrote {out} (load with datasets.load_dataset({str(out)!r}))")
+    return 0
+
+
 def _add_dataset_commands(sub) -> None:
     p = sub.add_parser("build", help="build a dataset version")
     p.add_argument("--version", required=True, help="1 (newest 1.x.y), 1.0 or 1.0.0")
@@ -415,6 +423,14 @@ def _add_dataset_commands(sub) -> None:
     p = sub.add_parser("verify", help="check a built dataset against its MANIFEST and schemas")
     p.add_argument("data", metavar="DATA_DIR")
     p.set_defaults(func=_cmd_verify)
+
+    p = sub.add_parser(
+        "export-hf", help="write the benchmark pairs as a self-contained Hugging Face folder"
+    )
+    p.add_argument("data", metavar="DATA_DIR", help="a built dataset version folder")
+    p.add_argument("--out", required=True, metavar="HF_DIR", help="a new or empty folder")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_export_hf)
 
     p = sub.add_parser("export-usd", help="write one state as a standalone USD file")
     p.add_argument("state", metavar="STATE_ID")
