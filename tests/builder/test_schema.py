@@ -1,0 +1,65 @@
+"""Split names and reading index tables of either layout."""
+
+from __future__ import annotations
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+from builder import schema
+from builder.errors import DatasetError, UnknownNameError
+
+
+def test_split_names_and_alias():
+    assert schema.SPLITS == ("train", "validation", "test")
+    assert schema.split_name("val") == "validation" == schema.split_name("validation")
+    with pytest.raises(UnknownNameError, match="did you mean 'validation'"):
+        schema.split_name("validaton")
+    # the draws of validation are keyed as in 1.0.0
+    assert schema.split_seed_key("validation") == "val" and schema.split_seed_key("test") == "test"
+
+
+def _furniture_rows(splits):
+    row = {f.name: 0 for f in schema.FURNITURE}
+    return [row | {"furniture_id": f"f{i}", "split": s, "class": "table", "family": "x",
+                   "source": "s", "license": "MIT"} for i, s in enumerate(splits)]  # fmt: skip
+
+
+def test_read_table_per_split_files(tmp_path):
+    for split in schema.SPLITS:
+        path = tmp_path / schema.table_path("furniture", split)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        rows = _furniture_rows([split] * (2 if split == "train" else 1))
+        pq.write_table(pa.Table.from_pylist(rows, schema=schema.FURNITURE), path)
+    t = schema.read_table(tmp_path, "furniture")
+    assert t.column("split").to_pylist() == ["train", "train", "validation", "test"]
+
+
+def test_read_table_of_a_1_0_0_build_renames_val(tmp_path):
+    (tmp_path / "tables").mkdir()
+    rows = _furniture_rows(["train", "val", "test"])
+    pq.write_table(
+        pa.Table.from_pylist(rows, schema=schema.FURNITURE), tmp_path / "tables/furniture.parquet"
+    )
+    t = schema.read_table(tmp_path, "furniture")
+    assert t.column("split").to_pylist() == ["train", "validation", "test"]
+    assert t.schema.remove_metadata().equals(schema.FURNITURE)
+    with pytest.raises(DatasetError, match="missing table"):
+        schema.read_table(tmp_path, "states")
+
+
+def test_superseded_versions_point_to_their_successor():
+    from builder import versions
+    from builder.errors import ConfigError
+
+    assert versions.resolve(1).version == "1.1.0" and versions.resolve(2).version == "2.1.0"
+    for old, new in (("1.0.0", "1.1.0"), ("2.0", "2.1.0")):
+        with pytest.raises(ConfigError, match=f"superseded by {new}"):
+            versions.resolve(old)
+    # the same records: furniture, splits (renamed), seeds and counts of 1.0.0
+    v100, v110 = versions.VERSIONS["1.0.0"], versions.VERSIONS["1.1.0"]
+    assert [(f.id, schema.split_name(f.split)) for f in v100.furniture] == [
+        (f.id, f.split) for f in v110.furniture
+    ]
+    assert (v100.seed, v100.n_points, v100.enumeration) == (v110.seed, v110.n_points,
+                                                           v110.enumeration)  # fmt: skip
