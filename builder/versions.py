@@ -120,7 +120,16 @@ LAYOUT_1_1 = (
 
 
 def _relayout(cfg: VersionConfig, version: str, release_date: str) -> VersionConfig:
-    """``cfg`` with split names of today: the same furniture, seeds and counts."""
+    """``cfg`` with split names of today: the same furniture, seeds and counts.
+
+    Every per-split setting (a dict keyed by split names) is renamed too.
+    """
+    per_split = {
+        f.name: {schema.split_name(k): v for k, v in getattr(cfg, f.name).items()}
+        for f in dataclasses.fields(cfg)
+        if isinstance(getattr(cfg, f.name), dict)
+        and set(getattr(cfg, f.name)) <= set(schema.SPLITS) | set(schema.SPLIT_ALIASES)
+    }
     return dataclasses.replace(
         cfg,
         version=version,
@@ -129,7 +138,7 @@ def _relayout(cfg: VersionConfig, version: str, release_date: str) -> VersionCon
         furniture=tuple(
             dataclasses.replace(f, split=schema.split_name(f.split)) for f in cfg.furniture
         ),
-        pairs_per_furniture={schema.split_name(k): v for k, v in cfg.pairs_per_furniture.items()},
+        **per_split,
     )
 
 
