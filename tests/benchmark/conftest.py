@@ -34,10 +34,10 @@ from builder.camera import Camera, view_azimuths
 from builder.geometry import rng_for
 
 VERSION = "1.0.0"
-TINY = {"train": {"bookcase": 2, "chair": 2, "table": 2}, "val": {"chair": 1},
+TINY = {"train": {"bookcase": 2, "chair": 2, "table": 2}, "validation": {"chair": 1},
         "test": {"bookcase": 2, "chair": 2, "table": 2}}
 #: The version-1 test split's shape (1 bookcase, 1 chair, 2 tables), for timing.
-V1_LIKE = {"train": {"bookcase": 1, "chair": 1, "table": 1}, "val": {},
+V1_LIKE = {"train": {"bookcase": 1, "chair": 1, "table": 1}, "validation": {},
            "test": {"bookcase": 1, "chair": 1, "table": 2}}
 
 
@@ -188,7 +188,8 @@ def write_synthetic_dataset(
     for split in schema.SPLITS:
         for cls, count in sorted(layout.get(split, {}).items()):
             for k in range(count):
-                fid = f"{cls}_synth{split}{k}_{hash_int(seed, split, cls, k) % 10000:04d}"
+                key = schema.split_seed_key(split)  # "val": the same furniture as before
+                fid = f"{cls}_synth{key}{k}_{hash_int(seed, key, cls, k) % 10000:04d}"
                 rng = rng_for(seed, "synthetic", fid)
                 boxes = _furniture_boxes(cls, rng)
                 states = _states(fid, boxes, states_per_furniture, rng)
