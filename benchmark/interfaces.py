@@ -50,7 +50,7 @@ import pandas as pd
 from benchmark.budget import Budget, get_budget
 from benchmark.data import BenchmarkData, PairSet
 from builder import schema
-from builder.errors import ConfigError, DatasetError, UnknownNameError
+from builder.errors import ConfigError, DatasetError
 
 if TYPE_CHECKING:
     from benchmark.envs import AssembleEnv
@@ -217,8 +217,7 @@ class Task(abc.ABC):
 
     def pairs(self, data: BenchmarkData, split: str) -> PairSet:
         """The split's pairs as a :class:`PairSet`, validated, sorted by ``pair_id``, memoized."""
-        if split not in schema.SPLITS:
-            raise UnknownNameError("split", split, schema.SPLITS)
+        split = schema.split_name(split)  # "val" still means validation
         key = ("task", self.name, split)
         if key not in data.memo:
             frame = self.build(data, split)

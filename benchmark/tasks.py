@@ -37,6 +37,7 @@ import pandas as pd
 from benchmark.data import BenchmarkData
 from benchmark.interfaces import PAIR_COLUMNS, Task  # noqa: F401 - re-exported
 from benchmark.registry import register_task
+from builder import schema
 from builder.errors import DatasetError
 from builder.geometry import rng_for
 
@@ -100,7 +101,7 @@ class ConformityThesis(Task):
                 n = len(neg)
                 if n == 0:
                     continue
-                rng = rng_for("conformity-thesis", split, f)
+                rng = rng_for("conformity-thesis", schema.split_seed_key(split), f)
                 neg_views = views[rng.integers(0, len(views), n)]
                 pos_views = np.tile(rng.permutation(views), -(-n // len(views)))[:n]
                 own = (neg["furniture_id"] == f).to_numpy()

@@ -1,4 +1,4 @@
-"""The dataset card: ``cards/dataset_card.md`` filled from ``dataset_info``.
+"""The dataset card: ``builder/templates/dataset_card.md`` filled from ``dataset_info``.
 
 The card is Hugging Face's ``README.md`` format (YAML front matter: license, task
 categories, tags, size category, ``configs`` pointing at the Parquet files) with the
@@ -26,13 +26,15 @@ import os
 import re
 import string
 import textwrap
+from importlib import resources
 from pathlib import Path
 
 from builder import camera, schema
 from builder.errors import DatasetError
 from builder.store import atomic_write_text
 
-TEMPLATE = Path(__file__).resolve().parents[1] / "cards" / "dataset_card.md"
+#: Package data (read with importlib.resources, so an installed package finds it too).
+TEMPLATE = "templates/dataset_card.md"
 REQUIRED = (
     "name",
     "version",
@@ -99,7 +101,7 @@ def size_category(n: int) -> str:
 
 
 def front_matter(info: dict) -> dict:
-    """The card's YAML metadata, with one ``datasets`` config per table."""
+    """The card's YAML metadata: one ``datasets`` config per table, each with its splits."""
     splits = [s for s in schema.SPLITS if s in info["splits"]]
     configs = [
         {
@@ -111,7 +113,12 @@ def front_matter(info: dict) -> dict:
     for table in ("states", "pairs", "views", "furniture"):
         if table == "views" and not info.get("has_views", True):
             continue
-        configs.append({"config_name": table, "data_files": f"tables/{table}.parquet"})
+        configs.append(
+            {
+                "config_name": table,
+                "data_files": [{"split": s, "path": schema.table_path(table, s)} for s in splits],
+            }
+        )
     return {
         "license": info["license"],
         "pretty_name": info.get("pretty_name", info["name"]),
@@ -188,6 +195,23 @@ def camera_text(info: dict) -> str:
 
 
 # ---------------------------------------------------------------------- render
+def load_template(template: str | os.PathLike | None = None):
+    """``(path, text)`` of the card template (default: the package's own).
+
+    Raises
+    ------
+    DatasetError
+        The template cannot be read.
+    """
+    path = Path(template) if template is not None else resources.files("builder") / TEMPLATE
+    try:
+        return path, path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise DatasetError(
+            f"{path}: cannot read the dataset card template ({exc.strerror})"
+        ) from exc
+
+
 def render(info: dict, template: str | os.PathLike | None = None) -> str:
     """The card's Markdown for ``info`` (see the module docstring for the keys).
 
@@ -199,13 +223,7 @@ def render(info: dict, template: str | os.PathLike | None = None) -> str:
     missing = [k for k in REQUIRED if k not in info]
     if missing:
         raise DatasetError(f"dataset_info lacks {', '.join(missing)} (needed by the dataset card)")
-    path = Path(template) if template is not None else TEMPLATE
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise DatasetError(
-            f"{path}: cannot read the dataset card template ({exc.strerror})"
-        ) from exc
+    path, text = load_template(template)
     kinds = info["counts"].get("kind", {})
     config = info.get("config", {})
     version = str(info["version"])
@@ -252,6 +270,18 @@ def render(info: dict, template: str | os.PathLike | None = None) -> str:
         return string.Template(text).substitute(values)
     except (KeyError, ValueError) as exc:
         raise DatasetError(f"{path}: bad placeholder {exc} in the dataset card template") from exc
+
+
+_RAI_BLOCK = re.compile(r"<!-- rai:(\w+) -->\n(.*?)\n<!-- /rai -->", re.S)
+
+
+def datasheet_fields(card_text: str) -> dict[str, str]:
+    """The card's Datasheets passages marked ``<!-- rai:<field> -->``: field -> Markdown text.
+
+    The template marks which passages answer which Croissant RAI field
+    (``dataCollection``, ``dataBiases``...), so ``croissant.json`` says what the card says.
+    """
+    return {key: text.strip() for key, text in _RAI_BLOCK.findall(card_text)}
 
 
 def write_card(

@@ -395,6 +395,14 @@ def _cmd_export_usd(args) -> int:
     return 0
 
 
+def _cmd_export_hf(args) -> int:
+    from builder import hf
+
+    out = hf.export(args.data, args.out, progress=not args.quiet)
+    print(f"wrote {out} (load with datasets.load_dataset({str(out)!r}))")
+    return 0
+
+
 def _add_dataset_commands(sub) -> None:
     p = sub.add_parser("build", help="build a dataset version")
     p.add_argument("--version", required=True, help="1 (newest 1.x.y), 1.0 or 1.0.0")
@@ -421,6 +429,14 @@ def _add_dataset_commands(sub) -> None:
     p.add_argument("data", metavar="DATA_DIR")
     p.set_defaults(func=_cmd_verify)
 
+    p = sub.add_parser(
+        "export-hf", help="write the benchmark pairs as a self-contained Hugging Face folder"
+    )
+    p.add_argument("data", metavar="DATA_DIR", help="a built dataset version folder")
+    p.add_argument("--out", required=True, metavar="HF_DIR", help="a new or empty folder")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_export_hf)
+
     p = sub.add_parser("export-usd", help="write one state as a standalone USD file")
     p.add_argument("state", metavar="STATE_ID")
     p.add_argument("--out", required=True, metavar="FILE")
@@ -434,7 +450,11 @@ def parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("assets", help="fetch or locate the IKEA furniture assets")
     p.add_argument("action", choices=["fetch", "where"])
-    p.add_argument("--url", default=None, help="base URL (default: the pinned upstream commit)")
+    p.add_argument(
+        "--url",
+        default=None,
+        help="base URL (default: $ASSEMBLY2D_ASSETS_URL, else the pinned upstream commit)",
+    )
     p.add_argument("--dest", default=None, help="target folder (default: the cache)")
     p.add_argument("--furniture", nargs="*", help="only these furniture ids")
     _add_assets(p)
@@ -465,7 +485,7 @@ def parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     if getattr(args, "url", "") is None:
-        from builder.assets import UPSTREAM_BASE
+        from builder.assets import download_url
 
-        args.url = UPSTREAM_BASE
+        args.url = download_url()
     return run_cli(args.func, args)

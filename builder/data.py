@@ -1,11 +1,11 @@
 """Loaders for consumers of a built dataset: torch ``Dataset`` classes.
 
 >>> from builder.data import PairsDataset, StatesDataset
->>> pairs = PairsDataset("data/assembly2d/1.0.0", split="train")
+>>> pairs = PairsDataset("data/assembly2d/1.1.0", split="train")
 >>> item = pairs[0]   # {"image": (256, 256) uint8, "points": (2048, 3) float32, ...}
 
 Views also form a ``torchvision.datasets.ImageFolder`` tree:
-``ImageFolder("data/assembly2d/1.0.0/views/train")`` gives one class per furniture class.
+``ImageFolder("data/assembly2d/1.1.0/views/train")`` gives one class per furniture class.
 """
 
 from __future__ import annotations
@@ -17,15 +17,14 @@ import torch
 from torch.utils.data import Dataset
 
 from builder import schema
-from builder.errors import UnknownNameError
 from builder.reader import DatasetReader
 
 
-def _check_split(split: str | None, optional: bool) -> None:
+def _check_split(split: str | None, optional: bool) -> str | None:
+    """Today's name of a split (``val`` is ``validation``); ``None`` if optional and absent."""
     if split is None and optional:
-        return
-    if split not in schema.SPLITS:
-        raise UnknownNameError("split", str(split), schema.SPLITS)
+        return None
+    return schema.split_name(str(split))
 
 
 class StatesDataset(Dataset):
@@ -36,7 +35,7 @@ class StatesDataset(Dataset):
     """
 
     def __init__(self, root: str | Path, split: str | None = None):
-        _check_split(split, optional=True)
+        split = _check_split(split, optional=True)
         self.reader = DatasetReader(root)
         self.root = self.reader.root
         states = self.reader.states
@@ -65,7 +64,7 @@ class PairsDataset(Dataset):
     Parameters
     ----------
     root : dataset folder
-    split : ``train``, ``val`` or ``test``
+    split : ``train``, ``validation`` (alias ``val``) or ``test``
     hard : only the hard tier when True
 
     Items: ``{"pair_id", "label", "negative_kind", "image": (H, W) uint8,
@@ -73,7 +72,7 @@ class PairsDataset(Dataset):
     """
 
     def __init__(self, root: str | Path, split: str, hard: bool = False):
-        _check_split(split, optional=False)
+        split = _check_split(split, optional=False)
         self.reader = DatasetReader(root)
         self.root = self.reader.root
         pairs = self.reader.pairs

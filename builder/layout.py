@@ -21,7 +21,7 @@ from builder import schema
 
 #: Files the final single-process step writes (the units write the rest).
 FINAL_FILES = (
-    *(f"tables/{name}.parquet" for name in schema.TABLES),
+    *(schema.table_path(name, split) for name in schema.TABLES for split in schema.SPLITS),
     "dataset_info.json",
     "README.md",
     "croissant.json",

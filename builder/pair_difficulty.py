@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from builder import camera, difficulty
+from builder import camera, difficulty, schema
 from builder.geometry import rng_for
 
 
@@ -53,7 +53,7 @@ class UnitTiers:
         }
         sizes = {**{k: len(v) for k, v in pools.items()},
                  "other_furniture": pairs.n_other_furniture(cfg, spec)}
-        rng = rng_for(cfg.seed, "pairs", spec.split, furniture.id)
+        rng = rng_for(cfg.seed, "pairs", schema.split_seed_key(spec.split), furniture.id)
         k = cfg.pairs_per_furniture[spec.split]
         self.own = [
             (pools[kind][i], v)
@@ -86,7 +86,8 @@ class UnitTiers:
         found = difficulty.mine_subtle(
             self.drawer, e.pool, lambda i: state(i).pose_map(), self.azimuths, refs, cheap,
             quota=quota, tiers=self.cfg.tiers,
-            rng=rng_for(self.cfg.seed, "mine-subtle", self.spec.split, self.f.id),
+            rng=rng_for(self.cfg.seed, "mine-subtle", schema.split_seed_key(self.spec.split),
+                        self.f.id),
             max_candidates=self.cfg.mine_candidates_per_subtle[self.spec.split] * quota,
             azimuths_per_state=self.cfg.mine_azimuths_per_state,
             views_per_state=self.cfg.mine_views_per_state,

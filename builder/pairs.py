@@ -108,7 +108,7 @@ def make_pairs(cfg: VersionConfig, records: list[dict], root: Path | None = None
     for split in schema.SPLITS:
         for r in sorted((r for r in ok if r["split"] == split), key=lambda r: r["furniture_id"]):
             fid, cls = r["furniture_id"], r["class"]
-            rng = rng_for(cfg.seed, "pairs", split, fid)
+            rng = rng_for(cfg.seed, "pairs", schema.split_seed_key(split), fid)
             k = cfg.pairs_per_furniture[split]
             _, pos = complete[fid]
             others = _other_furniture(fid, cls, split, ok)

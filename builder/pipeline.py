@@ -264,10 +264,15 @@ def build(
     """Build ``cfg`` under ``out/assembly2d/<version>/`` and return that folder."""
     out = Path(out)
     check_out_dir(out)
+    from builder import card
+
+    card.load_template()  # a missing template fails now, not after the whole build
     if any(s.source == "ikea" for s in cfg.furniture):
         from builder import assets as assets_mod
 
-        assets = str(assets_mod.resolve(assets))
+        ikea_ids = [s.id for s in cfg.furniture if s.source == "ikea"]
+        # fetched here, once, when nothing local has them: workers then read a folder
+        assets = str(assets_mod.resolve(assets, furniture=ikea_ids))
     root = dataset_root(out, cfg)
     from builder import lock
 
@@ -424,13 +429,15 @@ def _execute_ray(args: list[tuple], workers: int, address: str | None) -> Iterab
 
 # --------------------------------------------------------------------- finalize
 def _write_table(root: Path, name: str, rows: list[dict]) -> None:
+    """One Parquet file per split (``tables/<name>/<split>.parquet``), rows in given order."""
     sch = schema.TABLES[name]
-    table = pa.Table.from_pylist(rows, schema=sch)
-    path = root / "tables" / f"{name}.parquet"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f"{TMP_PREFIX}{path.name}")
-    pq.write_table(table, tmp, compression="zstd", row_group_size=65536, write_statistics=True)
-    os.replace(tmp, path)
+    for split in schema.SPLITS:
+        table = pa.Table.from_pylist([r for r in rows if r["split"] == split], schema=sch)
+        path = root / schema.table_path(name, split)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f"{TMP_PREFIX}{path.name}")
+        pq.write_table(table, tmp, compression="zstd", row_group_size=65536, write_statistics=True)
+        os.replace(tmp, path)
 
 
 def finalize(cfg: VersionConfig, root: Path, records: list[dict]) -> dict:
@@ -551,10 +558,15 @@ def finalize(cfg: VersionConfig, root: Path, records: list[dict]) -> dict:
         "fingerprint": fingerprint(cfg, sources),
         "has_views": bool(view_rows),
     }
+    card_text = card.render(info)  # before any top-level file: a bad card writes nothing
+    _write_table(root, "furniture", sorted(furniture_rows, key=lambda x: x["furniture_id"]))
+    _write_table(root, "states", sorted(state_rows, key=lambda x: x["state_id"]))
+    _write_table(root, "views", sorted(view_rows, key=lambda x: x["view_id"]))
+    _write_table(root, "pairs", pairs)
     atomic_write_text(root / "dataset_info.json", json.dumps(info, indent=1, sort_keys=True) + "\n")
-    card.write_card(info, root / "README.md")
+    atomic_write_text(root / "README.md", card_text)
     croissant.write_croissant(
-        info, _hashes(root, exclude=("croissant.json",)), root / "croissant.json"
+        info, _hashes(root, exclude=("croissant.json",)), root / "croissant.json", card_text
     )
     write_manifest(root)
     return info
@@ -627,16 +639,19 @@ def verify(root: str | os.PathLike) -> list[str]:
     for rel in sorted(set(listed) & present):
         if sha256_file(root / rel) != listed[rel]:
             problems.append(f"{root / rel}: changed (sha256 differs from MANIFEST)")
-    for name, sch in schema.TABLES.items():
-        p = root / "tables" / f"{name}.parquet"
-        if p.is_file() and f"tables/{name}.parquet" in listed:
-            try:
-                got = pq.read_schema(p)
-            except Exception as exc:  # corrupt parquet: report, don't crash
-                problems.append(f"{p}: unreadable parquet ({exc})")
-                continue
-            if not got.remove_metadata().equals(sch):
-                problems.append(f"{p}: schema differs from builder.schema.{name.upper()}")
+    for rel in sorted(r for r in set(listed) & present if r.startswith("tables/")):
+        name = rel.split("/")[1].removesuffix(".parquet")  # tables/<name>[/<split>].parquet
+        sch = schema.TABLES.get(name)
+        if sch is None or not rel.endswith(".parquet"):
+            continue
+        p = root / rel
+        try:
+            got = pq.read_schema(p)
+        except Exception as exc:  # corrupt parquet: report, don't crash
+            problems.append(f"{p}: unreadable parquet ({exc})")
+            continue
+        if not got.remove_metadata().equals(sch):
+            problems.append(f"{p}: schema differs from builder.schema.{name.upper()}")
     for rel in sorted(r for r in present if r.startswith("pointclouds/")):
         try:
             got = pq.read_schema(root / rel)

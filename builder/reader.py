@@ -111,14 +111,13 @@ class DatasetReader:
 
     # -------------------------------------------------------------------- tables
     def table(self, name: str) -> pd.DataFrame:
-        """An index table (``furniture``, ``states``, ``views``, ``pairs``) as a DataFrame."""
-        path = self.root / "tables" / f"{name}.parquet"
-        if not path.is_file():
-            raise DatasetError(f"{path}: missing table")
-        try:
-            t = pq.read_table(path)
-        except (OSError, pa.ArrowException) as exc:
-            raise DatasetError(f"{path}: unreadable ({exc})") from None
+        """An index table (``furniture``, ``states``, ``views``, ``pairs``) as a DataFrame.
+
+        Either layout (one file per split, or one file of a 1.0.0 / 2.0.0 build), split
+        names of today; columns added after the dataset was built are filled in.
+        """
+        path = self.root / "tables" / name
+        t = schema.read_table(self.root, name)
         added = schema.ADDED_COLUMNS.get(name, {})
         missing = [f.name for f in schema.TABLES[name]
                    if f.name not in t.column_names and f.name not in added]

@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
+from builder import schema
 from builder.difficulty import Tiers
 from builder.errors import ConfigError, UnknownNameError
 from builder.states import EnumerationConfig
@@ -59,6 +60,8 @@ class VersionConfig:
     mine_views_per_state: int = 3
     notes: tuple[str, ...] = ()
     profile: str = ""
+    #: set on versions whose layout a later one replaced: they no longer build
+    superseded_by: str = ""
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
@@ -75,9 +78,9 @@ class VersionConfig:
         return self.enumeration
 
     def splits(self) -> dict[str, list[FurnitureSpec]]:
-        out: dict[str, list[FurnitureSpec]] = {"train": [], "val": [], "test": []}
+        out: dict[str, list[FurnitureSpec]] = {s: [] for s in schema.SPLITS}
         for f in self.furniture:
-            out[f.split].append(f)
+            out[schema.split_name(f.split)].append(f)
         return out
 
 
@@ -136,22 +139,64 @@ _TIERS_NOTE = (
     "by the cap are added to the states (point clouds, USD) after the existing ones."
 )
 
-V1_1_0 = dataclasses.replace(
-    V1_0_0,
-    version="1.1.0",
-    release_date="2026-12-15",
-    release_notes=(
-        "Difficulty tiers. " + _TIERS_NOTE + " Existing states and pairs of 1.0.0 are "
-        "unchanged (same ids, views, labels, kinds, hard flags): MINOR version."
-    ),
-    # outline threshold raised from 0.9 to 0.95 on validation: at 0.9 the silhouette
-    # baseline separated mined subtle negatives from their furniture's positives (AUROC
-    # 0.98 klubbo, 0.70 billy, 0.73 ivar), at 0.95 less (0.51 billy, 0.63 ivar). On the
-    # built 1.1.0's val tier (positives as flagged) silhouette scores 0.70 at 0.95 and
-    # 0.55 at 0.97 (13 negatives): a further raise is the lead's call (it needs a rebuild)
-    tiers=Tiers(subtle_outline_iou=0.95),
-    mined_subtle_per_furniture={"train": 50, "val": 50, "test": 300},
+#: OpenUSD conventions of 1.1.0 / 2.1.0 (see builder.usd).
+UNRELEASED_NOTES: tuple[str, ...] = ()
+
+LAYOUT_1_1 = (
+    "Layout for Hugging Face (no record changed: same states, points, drawings and pairs; "
+    "random draws are keyed as before): the validation split is named `validation` (was "
+    "`val`) in split columns, pair ids, `views/validation/` and `pointclouds/validation-*`; "
+    "each index table is one Parquet file per split, `tables/<table>/<split>.parquet` (was "
+    "`tables/<table>.parquet`), so every card config has train/validation/test splits; "
+    "croissant.json is Croissant 1.1 with creator, url, array shapes and the card's RAI "
+    "fields."
 )
+
+
+def _relayout(cfg: VersionConfig, version: str, release_date: str,
+              release_notes: str) -> VersionConfig:
+    """``cfg`` with split names of today: the same furniture, seeds and counts.
+
+    Every per-split setting (a dict keyed by split names) is renamed too.
+    """
+    per_split = {
+        f.name: {schema.split_name(k): v for k, v in getattr(cfg, f.name).items()}
+        for f in dataclasses.fields(cfg)
+        if isinstance(getattr(cfg, f.name), dict)
+        and set(getattr(cfg, f.name)) <= set(schema.SPLITS) | set(schema.SPLIT_ALIASES)
+    }
+    return dataclasses.replace(
+        cfg,
+        version=version,
+        release_date=release_date,
+        release_notes=release_notes,
+        furniture=tuple(
+            dataclasses.replace(f, split=schema.split_name(f.split)) for f in cfg.furniture
+        ),
+        **per_split,
+    )
+
+
+#: 1.1.0 and 2.1.0: the same states and pairs as 1.0.0 and 2.0.0 (MINOR), with
+#: difficulty tiers and mined subtle pairs added, in the Hugging Face layout, with
+#: OpenUSD conventions; 1.0.0 and 2.0.0 no longer build (their readers still read them).
+_RELEASE_1 = (
+    "Difficulty tiers. " + _TIERS_NOTE + " " + LAYOUT_1_1 + " " + " ".join(UNRELEASED_NOTES)
+    + " Existing states and pairs of {prev} are unchanged (same ids, views, labels, kinds, "
+    "hard flags; random draws keyed as before): MINOR version."
+)
+V1_1_0 = _relayout(
+    dataclasses.replace(
+        V1_0_0,
+        # outline threshold raised from 0.9 to 0.95 on validation: at 0.9 the silhouette
+        # baseline separated mined subtle negatives from their furniture's positives
+        # (AUROC 0.98 klubbo, 0.70 billy, 0.73 ivar), at 0.95 less (0.51 billy, 0.63 ivar)
+        tiers=Tiers(subtle_outline_iou=0.95),
+        mined_subtle_per_furniture={"train": 50, "val": 50, "test": 300},
+    ),
+    "1.1.0", "2026-12-15", _RELEASE_1.format(prev="1.0.0"),
+)
+V1_0_0 = dataclasses.replace(V1_0_0, superseded_by="1.1.0")
 
 PROCEDURAL_PER_CLASS = 100
 
@@ -201,26 +246,21 @@ def _v2() -> VersionConfig:
     )
 
 
-def _v2_1() -> VersionConfig:
-    v2 = _v2()
-    return dataclasses.replace(
-        v2,
-        version="2.1.0",
-        release_date="2026-12-15",
-        release_notes=(
-            "Difficulty tiers, as in 1.1.0. " + _TIERS_NOTE + " Existing states and pairs "
-            "of 2.0.0 are unchanged: MINOR version."
-        ),
+_V2_0_0 = _v2()
+V2_1_0 = _relayout(
+    dataclasses.replace(
+        _V2_0_0,
         tiers=Tiers(subtle_outline_iou=0.95),  # as 1.1.0 (chosen on 1.1.0's validation)
         # generated tables and stools have little inside their outline: test mining tries
         # more states (measured on 7 test furniture: 0 to 40 subtle of 1000 tried)
         mined_subtle_per_furniture={"train": 10, "val": 20, "test": 60},
         mine_candidates_per_subtle={"train": 4, "val": 4, "test": 15},
-    )
-
-
+    ),
+    "2.1.0", "2026-12-15", _RELEASE_1.format(prev="2.0.0"),
+)
 VERSIONS: dict[str, VersionConfig] = {
-    v.version: v for v in (V1_0_0, V1_1_0, _v2(), _v2_1())
+    v.version: v
+    for v in (V1_0_0, V1_1_0, dataclasses.replace(_V2_0_0, superseded_by="2.1.0"), V2_1_0)
 }
 
 #: Small builds for tests and quick looks, per major version.
@@ -236,8 +276,8 @@ PROFILES = {
             ),
             "cap": 40,
             "view_step": 30,
-            "pairs": {"train": 40, "val": 20, "test": 20},
-            "mined": {"train": 10, "val": 10, "test": 20},
+            "pairs": {"train": 40, "validation": 20, "test": 20},
+            "mined": {"train": 10, "validation": 10, "test": 20},
         },
         # generated furniture only: builds with no assets at all
         2: {
@@ -248,8 +288,8 @@ PROFILES = {
             ),
             "cap": 20,
             "view_step": 30,
-            "pairs": {"train": 20, "val": 10, "test": 10},
-            "mined": {"train": 5, "val": 5, "test": 10},
+            "pairs": {"train": 20, "validation": 10, "test": 10},
+            "mined": {"train": 5, "validation": 5, "test": 10},
         },
     },
     # every generated furniture of the version, no IKEA assets needed
@@ -275,6 +315,11 @@ def resolve(version: str | int, profile: str | None = None) -> VersionConfig:
     if not matches:
         raise UnknownNameError("dataset version", text, VERSIONS)
     cfg = VERSIONS[max(matches, key=_key)]
+    if cfg.superseded_by:
+        raise ConfigError(
+            f"version {cfg.version} is superseded by {cfg.superseded_by} (the same records in "
+            f"a new layout); build --version {cfg.superseded_by}"
+        )
     if not profile:
         return cfg
     major = int(cfg.version.split(".")[0])

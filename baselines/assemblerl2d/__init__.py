@@ -37,7 +37,7 @@ instead of training; ``resnet_weights`` a local torchvision ResNet18 state dict;
 ``point_weights`` a point encoder pretrained by :mod:`baselines.pretrain`.
 After a run, :meth:`AssembleRL2D.save_artifacts` writes the checkpoint
 (``<results>/models/<stem>/model.pt``) and its model card (``README.md`` beside it,
-from ``cards/model_card.md``).
+from ``baselines/templates/model_card.md``).
 """
 
 from baselines.assemblerl2d.baseline import (

@@ -1,10 +1,11 @@
 """The model card of a trained AssembleRL-2D model (``README.md`` beside its checkpoint),
-from the packaged template ``cards/model_card.md``."""
+from the packaged template ``baselines/templates/model_card.md``."""
 
 from __future__ import annotations
 
 import hashlib
 import string
+from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -16,7 +17,8 @@ from baselines.assemblerl2d.config import (
 if TYPE_CHECKING:
     from baselines.assemblerl2d.baseline import AssembleRL2D
 
-CARD_TEMPLATE = Path(__file__).resolve().parents[2] / "cards" / "model_card.md"
+#: Package data, read with importlib.resources (found in an installed package too).
+CARD_TEMPLATE = "templates/model_card.md"
 
 
 def _file_id(path) -> dict | None:
@@ -77,7 +79,7 @@ def curves_table(report: dict) -> str:
 
 def write_model_card(path: str | Path, model: AssembleRL2D, record: dict,
                      checkpoint: Path) -> Path:
-    """Fill ``cards/model_card.md`` for a trained (or loaded) model; written atomically."""
+    """Fill ``baselines/templates/model_card.md`` for a trained (or loaded) model; atomically."""
     from builder.store import atomic_write_text
 
     rep = model.report or {}
@@ -129,7 +131,8 @@ def write_model_card(path: str | Path, model: AssembleRL2D, record: dict,
         "thesis": THESIS_FIGURES,
         "created": record["created"],
     }
-    text = string.Template(CARD_TEMPLATE.read_text()).substitute(values)
+    template = resources.files("baselines").joinpath(CARD_TEMPLATE).read_text(encoding="utf-8")
+    text = string.Template(template).substitute(values)
     return atomic_write_text(path, text)
 
 

@@ -9,6 +9,7 @@ import json
 import pandas as pd
 
 from benchmark.cli import main
+from builder import schema
 
 
 def test_evaluate_and_leaderboard_on_real_build(smoke_dataset, tmp_path, capsys):
@@ -65,7 +66,7 @@ def test_evaluate_and_leaderboard_on_real_build(smoke_dataset, tmp_path, capsys)
 
 
 def test_pairs_cover_the_test_split(smoke_dataset):
-    pairs = pd.read_parquet(smoke_dataset / "tables" / "pairs.parquet")
+    pairs = schema.read_table(smoke_dataset, "pairs").to_pandas()
     test = pairs[pairs.split == "test"]
     assert len(test) > 0 and test.label.mean() == 0.5
 
@@ -79,7 +80,7 @@ def test_render_compare_is_a_privileged_ceiling(smoke_dataset, tmp_path, capsys)
     rec = json.loads((results / "conformity__render-compare__seed0.json").read_text())
     assert rec["privileged"] is True
     preds = pd.read_csv(results / "predictions" / "conformity__render-compare__seed0.csv")
-    pairs = pd.read_parquet(smoke_dataset / "tables" / "pairs.parquet").set_index("pair_id")
+    pairs = schema.read_table(smoke_dataset, "pairs").to_pandas().set_index("pair_id")
     label = pairs.loc[preds.pair_id, "label"].to_numpy()
     # a positive's own drawing is among the redrawn azimuths: its best line F1 is ~1
     assert preds.score[label == 1].min() > 0.99

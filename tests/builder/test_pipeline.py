@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import shutil
@@ -39,10 +40,14 @@ def test_layout_and_tables(smoke_dataset):
     for name in ("MANIFEST", "dataset_info.json", "README.md", "croissant.json"):
         assert (root / name).is_file()
     for name, sch in schema.TABLES.items():
-        t = pq.read_table(root / "tables" / f"{name}.parquet")
-        assert t.schema.remove_metadata().equals(sch)
-    states = pd.read_parquet(root / "tables" / "states.parquet")
-    furniture = pd.read_parquet(root / "tables" / "furniture.parquet")
+        for split in schema.SPLITS:  # one file per split, each with the table's schema
+            t = pq.read_table(root / "tables" / name / f"{split}.parquet")
+            assert t.schema.remove_metadata().equals(sch)
+            assert set(t.column("split").to_pylist()) <= {split}
+    assert not list(root.rglob("*val-*")) and not (root / "views" / "val").exists()
+    assert (root / "views" / "validation").is_dir()
+    states = schema.read_table(root, "states").to_pandas()
+    furniture = schema.read_table(root, "furniture").to_pandas()
     assert sorted(furniture.furniture_id) == sorted(f.id for f in SMOKE.furniture)
     assert states.state_id.is_unique
     per = states.groupby("furniture_id").kind.value_counts().unstack(fill_value=0)
@@ -55,14 +60,14 @@ def test_layout_and_tables(smoke_dataset):
     for _, row in states.sample(10, random_state=0).iterrows():
         shard = pq.read_table(root / row.pointcloud_path)
         assert shard.column("state_id")[row.pointcloud_row].as_py() == row.state_id
-    views = pd.read_parquet(root / "tables" / "views.parquet")
+    views = schema.read_table(root, "views").to_pandas()
     assert all((root / p).is_file() for p in views.path)
     test_views = views[views.split == "test"]
     assert sorted(test_views.azimuth.unique()) == list(range(0, 90, SMOKE.view_step))
 
 
 def test_pairs_balanced_stratified_with_hard_tier(smoke_dataset):
-    pairs = pd.read_parquet(smoke_dataset / "tables" / "pairs.parquet")
+    pairs = schema.read_table(smoke_dataset, "pairs").to_pandas()
     assert pairs.pair_id.is_unique
     for (_, fid), g in pairs.groupby(["split", "furniture_id"]):
         assert (g.label == 1).sum() == (g.label == 0).sum()
@@ -76,7 +81,7 @@ def test_pairs_balanced_stratified_with_hard_tier(smoke_dataset):
     assert pairs.hard.any()
     hard = pairs[pairs.hard & (pairs.label == 0)]
     assert set(hard.negative_kind) <= {"misassembled", "other_furniture"}
-    states = pd.read_parquet(smoke_dataset / "tables" / "states.parquet").set_index("state_id")
+    states = schema.read_table(smoke_dataset, "states").to_pandas().set_index("state_id")
     mis = hard[hard.negative_kind == "misassembled"]
     assert (
         states.loc[mis.state_id, "n_placed"].values == states.loc[mis.state_id, "n_parts"].values
@@ -84,7 +89,7 @@ def test_pairs_balanced_stratified_with_hard_tier(smoke_dataset):
 
 
 def test_pairs_difficulty_and_tiers(smoke_dataset):
-    pairs = pd.read_parquet(smoke_dataset / "tables" / "pairs.parquet")
+    pairs = schema.read_table(smoke_dataset, "pairs").to_pandas()
     tiers = SMOKE.tiers
     neg, pos = pairs[pairs.label == 0], pairs[pairs.label == 1]
     assert pos[["outline_iou", "line_f1", "chamfer"]].isna().all().all()
@@ -111,16 +116,19 @@ def test_pairs_difficulty_and_tiers(smoke_dataset):
 
 @pytest.mark.slow
 def test_minor_version_keeps_the_previous_pairs(smoke_dataset, tmp_path):
-    """1.1.0 adds columns, states and mined pairs; the pairs of 1.0.0 stay as they were."""
-    old = pipeline.build(versions.resolve("1.0.0", "smoke"), out=tmp_path,
-                         assets=str(ikea_assets()), workers=2, progress=False)
-    a = pd.read_parquet(old / "tables" / "pairs.parquet")
-    b = pd.read_parquet(smoke_dataset / "tables" / "pairs.parquet").set_index("pair_id")
+    """1.1.0 adds columns, states and mined pairs; the pairs without tiers (1.0.0's, in
+    today's layout: the same config with no tiers) stay as they were."""
+    cfg = dataclasses.replace(SMOKE, tiers=None,
+                              mined_subtle_per_furniture=dict.fromkeys(schema.SPLITS, 0))
+    old = pipeline.build(cfg, out=tmp_path, assets=str(ikea_assets()), workers=2,
+                         progress=False)
+    a = schema.read_table(old, "pairs").to_pandas()
+    b = schema.read_table(smoke_dataset, "pairs").to_pandas().set_index("pair_id")
     cols = ["view_id", "state_id", "label", "negative_kind", "hard"]
     assert (b.loc[a.pair_id, cols].reset_index(drop=True) == a[cols]).all().all()
     assert a[["outline_iou", "line_f1"]].isna().all().all() and not a.subtle.any()
-    sa = pd.read_parquet(old / "tables" / "states.parquet")
-    sb = pd.read_parquet(smoke_dataset / "tables" / "states.parquet").set_index("state_id")
+    sa = schema.read_table(old, "states").to_pandas()
+    sb = schema.read_table(smoke_dataset, "states").to_pandas().set_index("state_id")
     assert (sb.loc[sa.state_id, "pointcloud_row"].to_numpy() == sa.pointcloud_row).all()
 
 
@@ -362,12 +370,12 @@ def test_version2_smoke_needs_no_assets(tmp_path):
         runs.append(tmp_path / name / "assembly2d" / f"{versions.resolve(2).version}+smoke")
     assert (runs[0] / "MANIFEST").read_bytes() == (runs[1] / "MANIFEST").read_bytes()
     assert pipeline.verify(runs[0]) == []
-    furniture = pd.read_parquet(runs[0] / "tables" / "furniture.parquet")
-    assert set(furniture.split) == {"train", "val", "test"}
+    furniture = schema.read_table(runs[0], "furniture").to_pandas()
+    assert set(furniture.split) == {"train", "validation", "test"}
     assert furniture.furniture_id.str.contains("_proc_").all()
     info = json.loads((runs[0] / "dataset_info.json").read_text())
     assert any("procedural" in s["name"] for s in info["sources"])
-    states = pd.read_parquet(runs[0] / "tables" / "states.parquet")
+    states = schema.read_table(runs[0], "states").to_pandas()
     assert (states.groupby("furniture_id").kind.apply(lambda k: (k == "complete").sum()) == 1).all()
 
 
@@ -376,7 +384,7 @@ def test_built_usd_passes_compliance_and_export(smoke_dataset, tmp_path):
 
     from builder import usd
 
-    states = pd.read_parquet(smoke_dataset / "tables" / "states.parquet")
+    states = schema.read_table(smoke_dataset, "states").to_pandas()
     row = states[states.furniture_id == "chair_ivar_0668"].iloc[3]
     path = smoke_dataset / row.usd_path
     assert usd.check(path) == []
