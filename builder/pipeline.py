@@ -121,8 +121,11 @@ def run_unit(spec: FurnitureSpec, shard: str, cfg: VersionConfig, root: str, ass
 
     # USD
     usd_dir = root / "usd" / f.id
-    parts_path = usd.write_parts_layer(f, usd_dir / "parts.usda")
-    states_path = usd.write_states_layer(f, e.states, parts_path, usd_dir / "states.usda")
+    # the version tag (root's name, e.g. 1.0.0+smoke) is the layers' asset version
+    parts_path = usd.write_parts_layer(f, usd_dir / "parts.usda", root.name)
+    states_path = usd.write_states_layer(
+        f, e.states, parts_path, usd_dir / "states.usda", root.name
+    )
     files += [Path(parts_path), Path(states_path)]
 
     # views

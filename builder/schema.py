@@ -12,7 +12,7 @@ A version lands in ``OUT/assembly2d/<version>/``::
     tables/pairs.parquet       PAIRS (benchmark pairs for every split)
     pointclouds/<split>-<iiiii>-of-<nnnnn>.parquet   POINTCLOUDS, one row per state
     usd/<furniture>/parts.usda      one Mesh prim per part
-    usd/<furniture>/states.usda     one prim per state referencing the parts
+    usd/<furniture>/states.usda     a ``state`` variant set: one variant per state
     views/<split>/<class>/<furniture>/<azimuth:03d>.png   torchvision ImageFolder tree
     mcap/<furniture>.mcap           the correct assembly order, step by step
 
@@ -61,7 +61,7 @@ STATES = pa.schema(
         ("n_wrong", pa.int32()),
         ("error_families", pa.list_(pa.string())),  # subset of ERROR_FAMILIES
         ("usd_path", pa.string()),  # relative to the dataset root
-        ("usd_prim", pa.string()),
+        ("usd_prim", pa.string()),  # the state's variant: /<furniture>{state=<variant>}
         ("pointcloud_path", pa.string()),  # shard, relative to the dataset root
         ("pointcloud_row", pa.int64()),
     ]

@@ -324,7 +324,7 @@ def test_version2_smoke_needs_no_assets(tmp_path):
 
 
 def test_built_usd_passes_compliance_and_export(smoke_dataset, tmp_path):
-    from pxr import Usd
+    from pxr import Sdf, Usd
 
     from builder import usd
 
@@ -333,9 +333,12 @@ def test_built_usd_passes_compliance_and_export(smoke_dataset, tmp_path):
     path = smoke_dataset / row.usd_path
     assert usd.check(path) == []
     assert usd.check(path.parent / "parts.usda") == []
-    stage = Usd.Stage.Open(str(path))
-    prim = stage.GetPrimAtPath(row.usd_prim)
-    assert prim.IsValid() and prim.GetCustomData()["state_id"] == row.state_id
+    spec = Sdf.Layer.FindOrOpen(str(path)).GetPrimAtPath(row.usd_prim)
+    assert spec and spec.attributes["assembly2d:stateId"].default == row.state_id
+    root = usd.open_state(path, row.state_id).GetDefaultPrim()
+    assert root.GetAttribute("assembly2d:stateId").Get() == row.state_id
+    assert [c.GetName() for c in root.GetChildren()] == [usd.part_prim_name(i) for i in row.placed]
+    assert Usd.ModelAPI(root).GetAssetVersion() == smoke_dataset.name
     out = tmp_path / "one.usda"
     res = _cli("export-usd", row.state_id, "--out", str(out), "--assets", str(ikea_assets()))
     assert res.returncode == 0, res.stderr

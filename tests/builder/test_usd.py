@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
-from pxr import Sdf, Usd, UsdGeom
+from pxr import Kind, Sdf, Usd, UsdGeom
 
 from builder import usd
-from builder.errors import DatasetError
+from builder.errors import DatasetError, UnknownNameError
 from builder.geometry import pose, transform_points
 from tests.builder.conftest import complete, incomplete, misassembled
 
@@ -14,8 +14,8 @@ def _states(f):
 
 
 def _write(f, states, root):
-    parts = usd.write_parts_layer(f, root / "usd" / f.id / "parts.usda")
-    layer = usd.write_states_layer(f, states, parts, root / "usd" / f.id / "states.usda")
+    parts = usd.write_parts_layer(f, root / "usd" / f.id / "parts.usda", "1.0.0")
+    layer = usd.write_states_layer(f, states, parts, root / "usd" / f.id / "states.usda", "1.0.0")
     return parts, layer
 
 
@@ -28,6 +28,15 @@ def _world_points(stage, path):
     return local @ m[:3, :3] + m[3, :3]  # USD matrices act on row vectors
 
 
+def _labels(prim) -> dict:
+    """The prim's ``assembly2d:`` attributes, namespace stripped."""
+    return {
+        a.GetName().split(":", 1)[1]: a.Get()
+        for a in prim.GetAttributes()
+        if a.GetName().startswith("assembly2d:")
+    }
+
+
 def test_layers_compose_to_the_states_and_pass_the_checker(boxes, tmp_path):
     states = _states(boxes)
     parts, layer = _write(boxes, states, tmp_path)
@@ -36,26 +45,62 @@ def test_layers_compose_to_the_states_and_pass_the_checker(boxes, tmp_path):
     assert UsdGeom.GetStageUpAxis(stage) == "Z" and UsdGeom.GetStageMetersPerUnit(stage) == 1.0
     root = stage.GetDefaultPrim()
     assert root.GetName() == boxes.id
-    assert [c.GetName() for c in root.GetChildren()] == [usd.state_prim_name(s.id) for s in states]
+    model = Usd.ModelAPI(root)
+    assert model.GetKind() == Kind.Tokens.assembly and root.IsModel() and root.IsGroup()
+    assert model.GetAssetName() == boxes.id and model.GetAssetVersion() == "1.0.0"
+    assert model.GetAssetInfo()["assembly2d"] == {
+        "license": "MIT",
+        "source": "boxes.xml",
+        "sourceSha256": "",
+    }
+    assert not any(p.HasAuthoredMetadata("customData") for p in stage.Traverse())
+    # one variant per state; opening the layer composes the complete state only
+    vset = root.GetVariantSets().GetVariantSet("state")
+    assert vset.GetVariantNames() == sorted(usd.state_variant_name(s.id) for s in states)
+    assert vset.GetVariantSelection() == usd.state_variant_name(states[0].id)
+    assert len(list(stage.Traverse())) == 1 + states[0].n_placed
     for s in states:
-        prim = stage.GetPrimAtPath(usd.state_prim_path(boxes.id, s.id))
-        data = prim.GetCustomData()
-        assert data["state_id"] == s.id and data["kind"] == s.kind and data["label"] == s.label
-        assert list(data["wrong"]) == list(s.wrong)
-        assert list(data["error_families"]) == list(s.errors)
-        assert data["license"] == "MIT" and data["source"] == "boxes.xml"
-        assert [c.GetName() for c in prim.GetChildren()] == [
+        one = usd.open_state(layer, s.id)
+        root = one.GetDefaultPrim()
+        labels = _labels(root)
+        assert labels["stateId"] == s.id and labels["stateKind"] == s.kind
+        assert labels["label"] == s.label and labels["nPlaced"] == s.n_placed
+        assert list(labels["placed"]) == list(s.placed) and list(labels["wrong"]) == list(s.wrong)
+        assert list(labels["errorFamilies"]) == list(s.errors)
+        assert labels["furniture"] == boxes.id and labels["nParts"] == boxes.n_parts
+        assert [c.GetName() for c in root.GetChildren()] == [
             usd.part_prim_name(i) for i in s.placed
         ]
-        vis = UsdGeom.Imageable(prim).ComputeVisibility()
-        assert vis == ("inherited" if s.kind == "complete" else "invisible")
         for i, p in zip(s.placed, s.poses, strict=True):
-            got = _world_points(stage, f"{prim.GetPath()}/{usd.part_prim_name(i)}")
+            prim = root.GetChild(usd.part_prim_name(i))
+            assert Usd.ModelAPI(prim).GetKind() == Kind.Tokens.component and prim.IsModel()
+            got = _world_points(one, prim.GetPath())
             want = transform_points(p, boxes.parts[i].vertices)
             np.testing.assert_allclose(got, want, atol=1e-6)
+        # the states table's usd_prim names the variant's spec in the layer
+        spec = Sdf.Layer.FindOrOpen(str(layer)).GetPrimAtPath(usd.state_prim_path(boxes.id, s.id))
+        assert spec and spec.attributes["assembly2d:stateId"].default == s.id
+    assert one.GetRootLayer().identifier == str(layer) and not one.GetRootLayer().dirty
     # the states layer holds transforms only: geometry comes from the parts layer
     text = layer.read_text()
     assert "points" not in text and "@./parts.usda@" in text
+
+
+def test_open_state_refuses_an_unknown_state(boxes, tmp_path):
+    _, layer = _write(boxes, _states(boxes), tmp_path)
+    with pytest.raises(UnknownNameError, match="state in"):
+        usd.open_state(layer, "table_boxes_0001-c02-0000000000")
+
+
+def test_checker_catches_a_broken_model_hierarchy(boxes, tmp_path):
+    parts, _ = _write(boxes, _states(boxes), tmp_path)
+    layer = Sdf.Layer.FindOrOpen(str(parts))
+    layer.GetPrimAtPath(f"/{boxes.id}").kind = "component"  # components under a component
+    layer.GetPrimAtPath(usd.part_prim_path(boxes.id, 1)).kind = "furniture"
+    layer.Save()
+    problems = usd.check(parts)
+    assert any("part_00" in p and "group-kind" in p for p in problems), problems
+    assert any("unknown kind 'furniture'" in p for p in problems), problems
 
 
 def test_parts_layer_alone_shows_the_assembled_furniture(boxes, tmp_path):
@@ -72,7 +117,13 @@ def test_parts_layer_alone_shows_the_assembled_furniture(boxes, tmp_path):
         np.testing.assert_allclose(ext, [p.vertices.min(0), p.vertices.max(0)], atol=1e-6)
         got = _world_points(stage, prim.GetPath())
         np.testing.assert_allclose(got, transform_points(p.target, p.vertices), atol=1e-6)
-        assert prim.GetCustomData()["source_name"] == p.name
+        assert prim.GetAttribute("assembly2d:sourceName").Get() == p.name
+        assert prim.GetAttribute("assembly2d:partIndex").Get() == p.index
+        assert Usd.ModelAPI(prim).GetKind() == Kind.Tokens.component and prim.IsModel()
+    root = stage.GetDefaultPrim()
+    assert Usd.ModelAPI(root).GetKind() == Kind.Tokens.assembly
+    got = np.asarray(root.GetAttribute("assembly2d:normalization").Get()).T
+    np.testing.assert_allclose(got, boxes.normalization)
 
 
 def test_writing_twice_gives_identical_bytes_and_no_temp_files(boxes, tmp_path):
@@ -94,7 +145,10 @@ def test_standalone_export_embeds_the_parts(boxes, tmp_path):
     assert stage.GetRootLayer().GetCompositionAssetDependencies() == []
     root = stage.GetDefaultPrim()
     assert root.GetName() == usd.state_prim_name(s.id)
-    assert root.GetCustomData()["kind"] == "misassembled"
+    assert root.GetAttribute("assembly2d:stateKind").Get() == "misassembled"
+    model = Usd.ModelAPI(root)
+    assert model.GetKind() == Kind.Tokens.assembly and model.GetAssetName() == s.id
+    assert model.GetAssetVersion() == ""  # not part of a built dataset
     got = _world_points(stage, f"/{root.GetName()}/{usd.part_prim_name(1)}")
     np.testing.assert_allclose(
         got, transform_points(s.pose_of(1), boxes.parts[1].vertices), atol=1e-6
@@ -119,7 +173,7 @@ def test_names_are_valid_identifiers_and_collisions_are_refused(boxes):
         assert Sdf.Path.IsValidIdentifier(usd.identifier(text)), text
     assert usd.identifier("0_part0") != usd.identifier("_part0")
     s = complete(boxes)
-    with pytest.raises(DatasetError, match="one USD prim name"):
+    with pytest.raises(DatasetError, match="one USD variant name"):
         usd.states_layer(boxes, [s, complete(boxes)], "./parts.usda")
 
 
@@ -129,5 +183,8 @@ def test_real_furniture_layers_pass_the_checker(ikea, tmp_path):
     parts, layer = _write(f, states, tmp_path)
     assert usd.check(parts) == [] and usd.check(layer) == []
     stage = Usd.Stage.Open(str(layer))
+    # the default variant (the complete state) only
     n = sum(1 for p in stage.Traverse() if p.GetTypeName() == "Mesh")
-    assert n == sum(s.n_placed for s in states)
+    assert n == f.n_parts
+    last = usd.open_state(layer, states[-1].id)
+    assert sum(1 for p in last.Traverse() if p.GetTypeName() == "Mesh") == states[-1].n_placed
