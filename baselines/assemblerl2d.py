@@ -38,6 +38,7 @@ from ``cards/model_card.md``).
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import resource
 import string
@@ -498,6 +499,65 @@ def curves_table(report: dict) -> str:
     return "\n".join(rows)
 
 
+#: Record metric -> Hugging Face metric id (https://hf.co/metrics) for ``model-index``.
+HF_METRICS = {"auroc": "roc_auc", "average_precision": "average_precision",
+              "accuracy": "accuracy", "balanced_accuracy": "balanced_accuracy", "f1": "f1"}
+
+
+def model_index(name: str, record: dict) -> list[dict]:
+    """The Hugging Face ``model-index`` of a result: the task's test metrics and hard tier.
+
+    One entry per tier (all pairs, hard tier); metric values are the point values
+    (undefined ones are left out), the 95% interval goes to the metric's ``args``.
+    """
+    ds = record["dataset"]
+    dataset = {"type": ds["name"], "name": f"{ds['name']} {ds['version']}",
+               "config": record["task"], "split": record["split"],
+               "args": {"version": ds["version"], "fingerprint": ds["fingerprint"]}}
+    results = []
+    for tier, metrics in (("all pairs", record["metrics"]),
+                          ("hard tier", (record.get("hard") or {}).get("metrics"))):
+        if not metrics:
+            continue
+        rows = []
+        for key, hf in HF_METRICS.items():
+            m = metrics.get(key) or {}
+            if m.get("value") is None:
+                continue
+            row = {"type": hf, "value": round(float(m["value"]), 4),
+                   "name": f"{key.replace('_', ' ')} ({tier})"}
+            if m.get("ci95"):
+                row["args"] = {"ci95": [round(float(v), 4) for v in m["ci95"]]}
+            rows.append(row)
+        results.append({
+            "task": {"type": "other",  # no Hub task id for drawing-cloud conformity
+                     "name": f"2D-3D conformity, {tier} (assembly2d task {record['task']})"},
+            "dataset": dataset, "metrics": rows})
+    return [{"name": name, "results": results}]
+
+
+def _yaml(value, indent: int = 0) -> list[str]:
+    """Block YAML of dicts, lists and JSON scalars (a JSON scalar is a YAML scalar)."""
+    pad = " " * indent
+    lines: list[str] = []
+    if isinstance(value, dict):
+        for k, v in value.items():
+            if isinstance(v, dict | list) and v:
+                lines.append(f"{pad}{k}:")
+                lines += _yaml(v, indent + 2)
+            else:
+                lines.append(f"{pad}{k}: {json.dumps(v)}")
+    else:
+        for item in value:
+            if isinstance(item, dict | list) and item:
+                first, *rest = _yaml(item, indent + 2)
+                lines.append(f"{pad}- {first.lstrip()}")
+                lines += rest
+            else:
+                lines.append(f"{pad}- {json.dumps(item)}")
+    return lines
+
+
 def write_model_card(path: str | Path, model: AssembleRL2D, record: dict,
                      checkpoint: Path) -> Path:
     """Fill ``cards/model_card.md`` for a trained (or loaded) model; written atomically."""
@@ -551,6 +611,7 @@ def write_model_card(path: str | Path, model: AssembleRL2D, record: dict,
         "curves_table": curves_table(rep),
         "thesis": THESIS_FIGURES,
         "created": record["created"],
+        "model_index": "\n".join(_yaml({"model-index": model_index(model.name, record)})),
     }
     text = string.Template(CARD_TEMPLATE.read_text()).substitute(values)
     return atomic_write_text(path, text)

@@ -1,6 +1,7 @@
 """Result files: one JSON per (task, baseline, seed), ``<task>__<baseline>__seed<k>.json``.
 
-Schema (``schema_version`` 1)::
+Schema (``schema_version`` 1; the JSON Schema ``benchmark/schemas/result.schema.json``,
+package data, is the contract every written, scored or loaded result is checked against)::
 
     schema_version, task, baseline, seed, split, created (UTC ISO 8601)
     dataset      {name, version, fingerprint, path}
@@ -39,6 +40,7 @@ Assembly tasks (:mod:`benchmark.assembly`) write the same envelope with
 from __future__ import annotations
 
 import datetime as _dt
+import functools
 import json
 import os
 import platform
@@ -54,10 +56,8 @@ DEFAULT_RESULTS = Path("results")
 _NAME_RE = re.compile(
     r"^(?P<task>[a-z0-9.-]+)__(?P<baseline>[a-z0-9.-]+)__seed(?P<seed>\d+)\.json$"
 )
-REQUIRED = ("schema_version", "task", "baseline", "seed", "split", "dataset", "budget",
-            "timings", "code_version", "hardware", "metrics", "per_class")
-#: Fields each kind of task adds (``task_kind``; absent means ``conformity``).
-REQUIRED_BY_KIND = {"conformity": ("per_kind", "hard"), "assembly": ("per_furniture", "episodes")}
+#: The JSON Schema of a result file (package data).
+SCHEMA_RESOURCE = ("benchmark", "schemas/result.schema.json")
 
 
 class ResultsError(Assembly2DError):
@@ -153,29 +153,57 @@ def task_kind(record: dict) -> str:
     return record.get("task_kind", "conformity")
 
 
-def validate(record: dict, where: str) -> None:
-    if not isinstance(record, dict):
-        raise ResultsError(f"{where}: not a JSON object")
-    version = record.get("schema_version")
-    if version != SCHEMA_VERSION:
-        raise ResultsError(
-            f"{where}: schema_version {version!r}, this code reads {SCHEMA_VERSION}"
-        )
-    kind = task_kind(record)
-    if kind not in REQUIRED_BY_KIND:
-        raise ResultsError(f"{where}: unknown task_kind {kind!r}")
-    missing = [k for k in REQUIRED + REQUIRED_BY_KIND[kind] if k not in record]
-    if missing:
-        raise ResultsError(f"{where}: missing fields {', '.join(missing)}")
-    if kind == "assembly":
-        from benchmark.assembly import METRICS
-    else:
-        from benchmark.metrics import METRICS
+def schema() -> dict:
+    """The result JSON Schema (draft 2020-12), read from the package data."""
+    return json.loads(_schema_text())
 
-    for k in METRICS:
-        m = record["metrics"].get(k)
-        if not isinstance(m, dict) or "value" not in m or "ci95" not in m:
-            raise ResultsError(f"{where}: metrics.{k} must be an object with value and ci95")
+
+@functools.cache
+def _schema_text() -> str:
+    from importlib import resources
+
+    package, name = SCHEMA_RESOURCE
+    return resources.files(package).joinpath(name).read_text(encoding="utf-8")
+
+
+@functools.cache
+def _validator():
+    try:
+        import jsonschema
+    except ImportError:  # pragma: no cover - jsonschema is a core dependency
+        from builder.errors import MissingDependencyError
+
+        raise MissingDependencyError("jsonschema", "dev") from None
+    doc = schema()
+    cls = jsonschema.validators.validator_for(doc)
+    cls.check_schema(doc)
+    return cls(doc)
+
+
+def _one_line(text: str, limit: int = 160) -> str:
+    text = " ".join(str(text).split())
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def validate(record: dict, where: str) -> None:
+    """Check ``record`` against the result schema; ``where`` names the file in errors.
+
+    Raises :class:`ResultsError` with one line: ``<where>: <JSON path>: <what is wrong>``
+    (the most relevant error, :func:`jsonschema.exceptions.best_match`).
+    """
+    import jsonschema
+
+    if not isinstance(record, dict):
+        raise ResultsError(f"{where}: $: not a JSON object")
+    version = record.get("schema_version")
+    if version != SCHEMA_VERSION:  # checked first: another version needs other code
+        raise ResultsError(
+            f"{where}: $.schema_version: schema_version {version!r}, this code reads "
+            f"{SCHEMA_VERSION}"
+        )
+    error = jsonschema.exceptions.best_match(_validator().iter_errors(record))
+    if error is not None:
+        raise ResultsError(f"{where}: {error.json_path}: {_one_line(error.message)}")
 
 
 def load_results(results_dir: str | Path = DEFAULT_RESULTS) -> list[dict]:

@@ -114,6 +114,19 @@ def test_result_artifacts(trained):
     assert card.startswith("---\nlicense: mit") and "${" not in card
     assert "| chair |" in card and "pairs/s" in card and "> 95%" in card
     assert (out / "models" / stem / "model.pt").is_file()
+    # the Hub reads the model-index: task, dataset name/version, this run's metric values
+    hub = pytest.importorskip("huggingface_hub")
+    results = hub.ModelCard(card).data.eval_results
+    auroc = {r.metric_name: r.metric_value for r in results if r.metric_type == "roc_auc"}
+    assert auroc == {
+        f"auroc ({tier})": round(m["auroc"]["value"], 4)
+        for tier, m in (("all pairs", rec["metrics"]), ("hard tier", rec["hard"]["metrics"]))
+        if m["auroc"]["value"] is not None
+    }
+    assert "auroc (all pairs)" in auroc
+    assert all(r.dataset_type == "assembly2d" and r.task_type == "other" for r in results)
+    assert results[0].dataset_args["version"] == rec["dataset"]["version"]
+    assert results[0].dataset_split == rec["split"] and results[0].dataset_config == rec["task"]
     cfg = rec["baseline_config"]
     assert cfg["torch_seed"] == 8 and cfg["settings"]["image_size"] == 32
 

@@ -64,6 +64,39 @@ def test_load_refuses_bad_files(record_and_dir, tmp_path):
         results.load_results(tmp_path)
 
 
+def test_a_malformed_result_is_refused_naming_the_file_and_the_json_path(
+    record_and_dir, tmp_path
+):
+    rec, _ = record_and_dir
+    path = tmp_path / "conformity__bias-probe__seed1.json"
+    broken = json.loads(json.dumps(rec))
+    broken["per_class"]["chair"]["auroc"]["ci95"] = "wide"
+    path.write_text(json.dumps(broken))
+    with pytest.raises(results.ResultsError) as err:
+        results.load_results(tmp_path)
+    message = str(err.value)
+    assert "\n" not in message
+    assert message.startswith(f"{path}: $.per_class.chair.auroc.ci95: ")
+    missing = {k: v for k, v in rec.items() if k != "hard"}
+    with pytest.raises(results.ResultsError, match=r"^<new>: \$: 'hard' is a required property$"):
+        results.validate(missing, "<new>")
+    with pytest.raises(results.ResultsError, match=r"\$\.seed: -1 is less than the minimum"):
+        results.write_result(dict(rec, seed=-1), tmp_path / "out")
+    assert not (tmp_path / "out").exists()  # refused before anything is written
+    assembly = dict(rec, task_kind="assembly")  # an assembly record needs episodes
+    with pytest.raises(results.ResultsError, match=r"\$: 'per_furniture' is a required"):
+        results.validate(assembly, "<new>")
+
+
+def test_the_schema_is_package_data_and_a_valid_draft_2020_12_schema(record_and_dir):
+    import jsonschema
+
+    doc = results.schema()
+    assert doc["$schema"] == "https://json-schema.org/draft/2020-12/schema"
+    jsonschema.Draft202012Validator.check_schema(doc)
+    jsonschema.Draft202012Validator(doc).validate(record_and_dir[0])
+
+
 def test_deterministic_metrics(record_and_dir, synthetic_root, tmp_path):
     rec, _ = record_and_dir
     again = runner.run_one(BenchmarkData(synthetic_root), "conformity", "bias-probe", 1,
