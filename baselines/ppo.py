@@ -11,18 +11,25 @@ the drawing is constant, and the graph holds every placed part's pose.
 
 Like AssembleRL it trains on the furniture it is evaluated on (the action list is the
 furniture's own). Training steps per budget: :data:`TIMESTEPS`; evaluation is
-deterministic (the most likely valid action).
+deterministic (the most likely valid action). Training shows SB3's progress bar (tqdm +
+rich); the trained policy is saved with ``model.save`` (:meth:`_PPO.save`, the harness
+writes ``<results>/models/<task>__<policy>__seed<k>/<furniture>.zip``) and reloaded
+instead of training with ``--checkpoint`` (:meth:`_PPO.load`, ``MaskablePPO.load``).
 """
 
 from __future__ import annotations
 
+import os
+import tempfile
 import time
+import warnings
+from pathlib import Path
 
 import numpy as np
 
 from baselines.base import Policy
 from benchmark.registry import register_baseline
-from builder.errors import MissingDependencyError
+from builder.errors import ConfigError, MissingDependencyError
 
 #: Environment steps of training per budget.
 TIMESTEPS = {"smoke": 1_024, "cpu": 30_000, "full": 300_000}
@@ -49,6 +56,10 @@ class _PPO(Policy):
     learning_rate = 3e-4
     gamma = 0.99
     ent_coef = 0.01
+    #: SB3's training progress bar (tqdm.rich, on standard error)
+    progress_bar = True
+    options = {"checkpoint": "a saved policy (.zip), or a folder of <furniture>.zip: "
+                             "load instead of training"}
 
     def fit(self, make_env) -> None:
         import torch
@@ -87,7 +98,11 @@ class _PPO(Policy):
                     "net_arch": {"pi": [128], "vf": [128]},
                 },
             )
-            self.model.learn(total_timesteps=steps, callback=Outcomes())
+            with warnings.catch_warnings():
+                # tqdm.rich, which SB3's bar uses, calls itself experimental
+                warnings.filterwarnings("ignore", message=".*rich is experimental.*")
+                self.model.learn(total_timesteps=steps, callback=Outcomes(),
+                                 progress_bar=self.progress_bar)
         finally:
             torch.set_num_threads(threads)
         last = outcomes[-100:]
@@ -99,6 +114,40 @@ class _PPO(Policy):
             "success_first100": (float(np.mean([s for s, _ in outcomes[:100]]))
                                  if outcomes else None),
         }
+
+    def save(self, path: str | os.PathLike) -> Path:
+        """Write the trained policy (``MaskablePPO.save``, a zip) atomically; returns the path."""
+        if not hasattr(self, "model"):
+            raise RuntimeError(f"{self.name}: save() before fit()")
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".zip", dir=path.parent)
+        os.close(fd)
+        try:
+            self.model.save(tmp)
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+        return path
+
+    def load(self, path: str | os.PathLike, make_env) -> None:
+        """Load a saved policy for the furniture of ``make_env()`` instead of training."""
+        sb3c, _ = _sb3()
+        from stable_baselines3.common.monitor import Monitor
+        from stable_baselines3.common.vec_env import DummyVecEnv
+
+        path = Path(path)
+        if not path.is_file():
+            raise ConfigError(f"{self.name}: checkpoint {path}: no such file")
+        env = make_env()
+        vec = DummyVecEnv([lambda: Monitor(env)])
+        try:
+            self.model = sb3c.MaskablePPO.load(path, env=vec, device=self.device)
+        except (ValueError, KeyError, OSError) as exc:  # other spaces, not an SB3 zip
+            msg = " ".join(str(exc).split())[:200]
+            raise ConfigError(f"{self.name}: checkpoint {path}: {msg}") from None
+        self.training = {"checkpoint": str(path)}
 
     def act(self, env, obs, info) -> int:
         if not hasattr(self, "model"):

@@ -176,6 +176,18 @@ def _episode(env, policy, seed: int) -> dict:
     }
 
 
+def _checkpoint_for(checkpoint: str | Path, furniture_id: str) -> Path:
+    """The checkpoint of one furniture: the file itself, or ``<folder>/<furniture>.zip``."""
+    path = Path(checkpoint)
+    if path.is_dir():
+        path = path / f"{furniture_id}.zip"
+        if not path.is_file():
+            raise ConfigError(f"checkpoint folder {checkpoint}: no {path.name} for {furniture_id}")
+    elif not path.is_file():
+        raise ConfigError(f"checkpoint {checkpoint}: no such file or folder")
+    return path
+
+
 def run_one(
     task_name: str,
     policy_name: str,
@@ -190,6 +202,7 @@ def run_one(
     results_dir: str | Path | None = results.DEFAULT_RESULTS,
     record_dir: str | Path | None = None,
     on_furniture=None,
+    checkpoint: str | Path | None = None,
 ) -> dict:
     """Run a policy on an assembly task, score it, write the result.
 
@@ -207,6 +220,11 @@ def run_one(
         ``record_dir/<task>__<policy>__seed<k>/``.
     on_furniture : callable, optional
         ``on_furniture(furniture_id, episodes)`` after each furniture (progress).
+    checkpoint : path, optional
+        A policy that trains loads this instead (its ``load(path, make_env)``): a file,
+        or a folder holding ``<furniture>.zip`` per furniture. Without it, a trained
+        policy with ``save(path)`` is saved to
+        ``<results_dir>/models/<task>__<policy>__seed<k>/<furniture>.zip``.
 
     Returns
     -------
@@ -250,10 +268,22 @@ def run_one(
                   "observe": _policy.observe, **overrides}
             return AssembleEnv(_f, **kw)
 
-        if cls.trains:
+        saved = None
+        if cls.trains and checkpoint is not None:
+            if not hasattr(policy, "load"):
+                raise ConfigError(f"policy {policy_name!r} takes no checkpoint")
+            saved = _checkpoint_for(checkpoint, f.id)
+            policy.load(saved, make)
+            saved = str(saved)
+        elif cls.trains:
             t0 = time.perf_counter()
             policy.fit(make)
             timings["fit_s"] += time.perf_counter() - t0
+            if results_dir is not None and hasattr(policy, "save"):
+                stem = results.result_filename(task_name, policy_name, seed).removesuffix(".json")
+                rel = Path("models") / stem / f"{f.id}.zip"
+                policy.save(Path(results_dir) / rel)
+                saved = rel.as_posix()
         env = make()
         reward_config = env.rewarder.config()
         if record_dir is not None:
@@ -271,7 +301,7 @@ def run_one(
         timings["episodes_s"] += time.perf_counter() - t0
         rows += mine
         configs[f.id] = {"n_parts": f.n_parts, "n_actions": int(env.action_space.n),
-                         **policy.config()}
+                         **policy.config(), **({"checkpoint": saved} if saved else {})}
         if on_furniture is not None:
             on_furniture(f.id, mine)
     rep = report(rows, task=task_name, n_resamples=budget.bootstrap)

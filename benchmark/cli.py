@@ -8,10 +8,24 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import sys
 from pathlib import Path
 
 from builder.errors import ConfigError, run_cli
+
+log = logging.getLogger(__name__)
+
+EXAMPLES = """
+  python -m benchmark evaluate --budget smoke                 # every task and baseline
+  python -m benchmark evaluate --tasks conformity --baselines silhouette,bias-probe --seeds 0,1
+  python -m benchmark evaluate --tasks assembly-thesis --baselines ppo-oracle3d \\
+      --checkpoint results/models/assembly-thesis__ppo-oracle3d__seed0   # reuse a policy
+  python -m benchmark leaderboard --format md                 # the table for a paper
+  python -m benchmark score --task conformity --predictions preds.csv --results results
+  python -m benchmark list                                    # tasks, baselines, options
+  python -m benchmark -q evaluate --budget smoke              # warnings and tables only
+"""
 
 #: The hard tier is meant to defeat the bias probe (DESIGN: AUROC <= 0.6 there).
 BIAS_LIMIT = 0.6
@@ -56,10 +70,12 @@ def _options(args, baselines: list[str]) -> dict[str, str]:
         value = getattr(args, attr, None)
         if value is not None:
             opts[name] = value
+    def declared(b: str) -> dict:
+        return getattr(get_baseline(b), "options", None) or {}  # policies may declare none
+
     for name in opts:
-        if not any(name in get_baseline(b).options for b in baselines):
-            takers = {b: sorted(get_baseline(b).options) for b in baselines
-                      if get_baseline(b).options}
+        if not any(name in declared(b) for b in baselines):
+            takers = {b: sorted(declared(b)) for b in baselines if declared(b)}
             hint = "; ".join(f"{b} takes {', '.join(o)}" for b, o in takers.items())
             raise ConfigError(
                 f"option {name!r}: no selected baseline takes it"
@@ -104,8 +120,8 @@ def _split_runs(args, console) -> tuple[list, list, list, list]:
     conf_b = [b for b in baselines if bkind[b] == "conformity"]
     pols = [b for b in baselines if bkind[b] == "assembly"]
     if asm_t and pols and args.tasks is None and assets_mod.resolve(args.assets, False) is None:
-        console.print("note: no IKEA assets (--assets, $ASSEMBLY2D_ASSETS): "
-                      f"skipping {', '.join(asm_t)}")
+        log.warning("note: no IKEA assets (--assets, $ASSEMBLY2D_ASSETS): skipping %s",
+                    ", ".join(asm_t))
         asm_t = []
     if not ((conf_t and conf_b) or (asm_t and pols)):
         raise ConfigError(
@@ -114,7 +130,7 @@ def _split_runs(args, console) -> tuple[list, list, list, list]:
             f"({', '.join(sorted(set(bkind.values())))})")
     for t, bs in ((conf_t, conf_b), (asm_t, pols)):
         if t and not bs and args.tasks is not None:
-            console.print(f"note: no selected baseline fits {', '.join(t)}")
+            log.warning("note: no selected baseline fits %s", ", ".join(t))
     return (conf_t if conf_b else [], conf_b if conf_t else [],
             asm_t if pols else [], pols if asm_t else [])
 
@@ -129,7 +145,7 @@ def _cmd_evaluate(args) -> int:
     console = Console(stderr=True)
     conf_t, conf_b, asm_t, pols = _split_runs(args, console)
     seeds = _seeds(args.seeds)
-    options = _options(args, conf_b)
+    options = _options(args, conf_b + pols)
     budget = get_budget(args.budget)
     device = resolve_device(args.device)
     results_dir = Path(args.results)
@@ -137,10 +153,9 @@ def _cmd_evaluate(args) -> int:
     if conf_t:
         data = _open_data(args.data)
         preds = results_dir / "predictions" if args.save_predictions else None
-        console.print(
-            f"dataset {data.name} {data.version} ({data.root}); tasks {', '.join(conf_t)}; "
-            f"baselines {', '.join(conf_b)}; seeds {seeds}; budget {budget.name}; "
-            f"device {device}")
+        log.info("dataset %s %s (%s); tasks %s; baselines %s; seeds %s; budget %s; device %s",
+                 data.name, data.version, data.root, ", ".join(conf_t), ", ".join(conf_b),
+                 seeds, budget.name, device)
 
         def done(rec):
             hard = rec["hard"]["metrics"]["auroc"]
@@ -156,10 +171,9 @@ def _cmd_evaluate(args) -> int:
                     f"{(tr.get('throughput') or {}).get('train_pairs', '?')} pairs, "
                     f"peak RSS {tr.get('peak_rss_mb', float('nan')):.0f} MiB", soft_wrap=True)
             if rec["baseline"] == "bias-probe" and (hard["value"] or 0) > BIAS_LIMIT:
-                console.print(
-                    f"  warning: bias-probe reaches AUROC {hard['value']:.3f} > {BIAS_LIMIT} on "
-                    f"the hard tier of {rec['task']}: trivial cloud statistics still separate it",
-                    soft_wrap=True)
+                log.warning("  warning: bias-probe reaches AUROC %.3f > %s on the hard tier of "
+                            "%s: trivial cloud statistics still separate it",
+                            hard["value"], BIAS_LIMIT, rec["task"])
 
         conf = runner.evaluate(data, conf_t, conf_b, seeds, budget, device,
                                results_dir=results_dir, predictions_dir=preds, on_result=done,
@@ -179,25 +193,31 @@ def _cmd_evaluate(args) -> int:
         records += conf
     if asm_t:
         records += _evaluate_assembly(args, asm_t, pols, seeds, budget, device, results_dir,
-                                      console)
+                                      console, options)
     print(f"{len(records)} result(s) in {results_dir}/")
     return 0
 
 
-def _evaluate_assembly(args, tasks, policies, seeds, budget, device, results_dir, console):
+def _evaluate_assembly(args, tasks, policies, seeds, budget, device, results_dir, console,
+                       options=None):
     from rich.console import Console
     from rich.table import Table
 
     from benchmark import assembly
+    from benchmark.registry import get_baseline
+
+    def checkpoint(policy: str):
+        takes = "checkpoint" in (getattr(get_baseline(policy), "options", None) or {})
+        return (options or {}).get("checkpoint") if takes else None
 
     furniture = [s.strip() for s in args.furniture.split(",") if s.strip()] if args.furniture \
         else None
     reward_kwargs = {"learned2d": {"model": args.reward_model}}
     if args.reward_checkpoint:
         reward_kwargs["learned2d"]["checkpoint"] = args.reward_checkpoint
-    console.print(f"assembly: tasks {', '.join(tasks)}; policies {', '.join(policies)}; "
-                  f"seeds {seeds}; budget {budget.name}; device {device}; learned2d model "
-                  f"{args.reward_model}")
+    log.info("assembly: tasks %s; policies %s; seeds %s; budget %s; device %s; learned2d "
+             "model %s", ", ".join(tasks), ", ".join(policies), seeds, budget.name, device,
+             args.reward_model)
     out = []
     for t in tasks:
         for p in policies:
@@ -210,7 +230,8 @@ def _evaluate_assembly(args, tasks, policies, seeds, budget, device, results_dir
                 rec = assembly.run_one(
                     t, p, s, budget, device, assets=args.assets, furniture=furniture,
                     reward_kwargs=reward_kwargs, episodes=args.episodes,
-                    results_dir=results_dir, record_dir=args.record, on_furniture=each)
+                    results_dir=results_dir, record_dir=args.record, on_furniture=each,
+                    checkpoint=checkpoint(p))
                 m = rec["metrics"]
                 console.print(
                     f"  {t} / {p} / seed {s}: success {_fmt(m['success_rate'])}, correct "
@@ -249,7 +270,7 @@ def _cmd_leaderboard(args) -> int:
     if args.out is None:
         sys.stdout.write(text)
     else:
-        print(f"wrote {args.out}", file=sys.stderr)
+        log.info("wrote %s", args.out)
     return 0
 
 
@@ -271,7 +292,7 @@ def _cmd_score(args) -> int:
     results.validate(record, f"{args.predictions} (scored)")
     if args.results is not None:
         path = results.write_result(record, args.results)
-        print(f"wrote {path}", file=sys.stderr)
+        log.info("wrote %s", path)
     print(json.dumps(record if args.full else _brief(record), indent=2, sort_keys=True))
     return 0
 
@@ -336,8 +357,9 @@ def _cmd_list(args) -> int:
 def parser() -> argparse.ArgumentParser:
     from benchmark.budget import BUDGETS
     from benchmark.leaderboard import FORMATS
+    from builder.cli_common import new_parser
 
-    ap = argparse.ArgumentParser(prog="python -m benchmark", description=__doc__.splitlines()[0])
+    ap = new_parser("python -m benchmark", __doc__.splitlines()[0], EXAMPLES)
     sub = ap.add_subparsers(dest="command", required=True)
     data_help = "built dataset version folder (default: the newest under data/assembly2d/)"
 
@@ -369,7 +391,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--option", action="append", metavar="NAME=VALUE",
                    help="a baseline option (repeatable); see 'list' for who takes what")
     p.add_argument("--checkpoint", metavar="PATH", default=None,
-                   help="trained model to load instead of training (option checkpoint)")
+                   help="trained model to load instead of training (option checkpoint; for "
+                        "PPO a saved .zip or a folder of <furniture>.zip)")
     p.add_argument("--resnet-weights", metavar="PATH", default=None,
                    help="local torchvision ResNet18 state dict (option resnet_weights)")
     p.add_argument("--point-weights", metavar="PATH", default=None,
@@ -416,7 +439,10 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from builder.cli_common import setup_logging_from
+
     args = parser().parse_args(argv)
+    setup_logging_from(args)
     return run_cli(_checked, args)
 
 

@@ -9,9 +9,22 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import sys
 
 from builder.errors import run_cli
+
+log = logging.getLogger(__name__)
+
+EXAMPLES = """
+  python -m builder build --version 1                     # the thesis dataset into data/
+  python -m builder build --version 2 --profile smoke     # a small build, no assets needed
+  python -m builder verify data/assembly2d/1.0.0          # check files against the MANIFEST
+  python -m builder inspect chair_ivar_0668               # a furniture and its state counts
+  python -m builder render table_lack_0825 --azimuth 30 --out lack.png
+  python -m builder export-usd chair_ivar_0668-c05-76c334ec56 --out ivar.usda
+  python -m builder -q build --version 1 --quiet          # warnings and the summary only
+"""
 
 
 def _add_assets(p: argparse.ArgumentParser) -> None:
@@ -87,7 +100,7 @@ def _cmd_procedural(args) -> int:
     if args.sheet:
         n_sheet = min(args.n, 48)
         for path in procedural.write_class_sheets(args.sheet, classes, n=n_sheet, seed=args.seed):
-            print(f"wrote {path}", file=sys.stderr)
+            log.info("wrote %s", path)
     return 0
 
 
@@ -369,7 +382,7 @@ def _cmd_build(args) -> int:
         )
     )
     for f in failed:
-        print(f"failed: {f['furniture_id']}: {f['error']}", file=sys.stderr)
+        log.error("failed: %s: %s", f["furniture_id"], f["error"])
     return 1 if failed else 0
 
 
@@ -424,7 +437,9 @@ def _add_dataset_commands(sub) -> None:
 
 
 def parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="python -m builder", description=__doc__.splitlines()[0])
+    from builder.cli_common import new_parser
+
+    ap = new_parser("python -m builder", __doc__.splitlines()[0], EXAMPLES)
     sub = ap.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("assets", help="fetch or locate the IKEA furniture assets")
@@ -456,7 +471,10 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from builder.cli_common import setup_logging_from
+
     args = parser().parse_args(argv)
+    setup_logging_from(args)
     if getattr(args, "url", "") is None:
         from builder.assets import UPSTREAM_BASE
 

@@ -120,3 +120,31 @@ def test_ppo_smoke_trains_and_acts(tmp_path):
     assert cfg["training"]["timesteps"] == 1024 and cfg["training"]["episodes"] > 100
     assert rec["metrics"]["invalid_rate"]["value"] == 0.0  # the mask reaches the policy
     assert rec["timings"]["fit_s"] > 0
+    # the trained policy is saved under the results; --checkpoint reloads it, no training
+    saved = tmp_path / "models" / "assembly-thesis__ppo-oracle3d__seed0" / "chair_bernhard_0146.zip"
+    assert cfg["checkpoint"] == saved.relative_to(tmp_path).as_posix() and saved.is_file()
+    again = tmp_path / "again"
+    code = main(["evaluate", "--tasks", "assembly-thesis", "--baselines", "ppo-oracle3d",
+                 "--budget", "smoke", "--device", "cpu", "--assets", str(ASSETS),
+                 "--furniture", "chair_bernhard_0146", "--episodes", "2",
+                 "--results", str(again), "--checkpoint", str(saved.parent)])
+    assert code == 0
+    (loaded,) = load_results(again)
+    assert loaded["timings"]["fit_s"] == 0.0
+    assert loaded["episodes"] == rec["episodes"]  # the same policy acts the same
+    lcfg = loaded["baseline_config"]["per_furniture"]["chair_bernhard_0146"]
+    assert lcfg["training"] == {"checkpoint": str(saved)}
+    assert not (again / "models").exists()  # a loaded policy is not saved again
+
+
+def test_ppo_checkpoint_of_another_furniture_is_refused(tmp_path, capsys):
+    pytest.importorskip("sb3_contrib")
+    missing = tmp_path / "models"
+    missing.mkdir()
+    code = main(["evaluate", "--tasks", "assembly-thesis", "--baselines", "ppo-oracle3d",
+                 "--budget", "smoke", "--device", "cpu", "--assets", str(ASSETS),
+                 "--furniture", "chair_bernhard_0146", "--episodes", "1",
+                 "--results", str(tmp_path / "r"), "--checkpoint", str(missing)])
+    assert code == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "no chair_bernhard_0146.zip" in err and str(missing) in err

@@ -43,3 +43,39 @@ def test_list(capsys):
     for name in ("conformity", "conformity-thesis", "random", "constant", "bias-probe",
                  "silhouette"):
         assert name in out
+
+
+def test_version_and_examples_in_help(capsys):
+    import pytest
+
+    from builder.cli_common import package_version
+
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0
+    want = f"python -m benchmark (assembly2d) {package_version()}"
+    assert capsys.readouterr().out.strip() == want
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    out = capsys.readouterr().out
+    assert "\nexamples:\n  python -m benchmark evaluate --budget smoke" in out
+    assert "-q, --quiet" in out and "-v, --verbose" in out
+
+
+def test_quiet_hides_diagnostics_but_not_results(synthetic_root, tmp_path, capsys):
+    import pandas as pd
+
+    pairs = pd.read_parquet(synthetic_root / "tables" / "pairs.parquet")
+    test = pairs[pairs.split == "test"]
+    preds = tmp_path / "preds.csv"
+    preds.write_text("pair_id,score\n" + "".join(f"{p},0.5\n" for p in test.pair_id))
+    argv = ["score", "--task", "conformity", "--predictions", str(preds), "--data",
+            str(synthetic_root), "--budget", "smoke", "--results", str(tmp_path / "r")]
+    assert main(argv) == 0
+    io = capsys.readouterr()
+    assert "wrote " in io.err and json.loads(io.out)["task"] == "conformity"
+    assert main(["-q", *argv]) == 0
+    io = capsys.readouterr()
+    assert io.err == "" and json.loads(io.out)["task"] == "conformity"  # the result stays
+    assert main(["-v", *argv]) == 0
+    assert "INFO: wrote " in capsys.readouterr().err
