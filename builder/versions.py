@@ -105,6 +105,17 @@ V1_0_0 = VersionConfig(
     ),
 )
 
+#: Changes since the newest frozen versions (1.0.0, 2.0.0) that alter their bytes: notes
+#: for the next releases (PATCH by the rules above: same data, other serialization), to
+#: move into their ``release_notes`` when they are frozen.
+UNRELEASED_NOTES: tuple[str, ...] = (
+    "OpenUSD conventions: model kinds (furniture root 'assembly', parts 'component'), "
+    "provenance and the dataset version in the root's assetInfo, labels as 'assembly2d:' "
+    "attributes instead of customData, and states.usda one 'state' variant per state "
+    "(default: the complete state) instead of one prim per state; the states table's "
+    "usd_prim names the variant (/<furniture>{state=<variant>}).",
+)
+
 PROCEDURAL_PER_CLASS = 100
 
 
