@@ -112,7 +112,7 @@ def test_bench_env_command(capsys):
 
 
 @pytest.mark.slow
-def test_ppo_smoke_trains_and_acts(tmp_path):
+def test_ppo_smoke_trains_and_acts(tmp_path, capsys):
     rec = assembly.run_one("assembly-thesis", "ppo-oracle3d", 0, SMOKE, "cpu", assets=ASSETS,
                            furniture=["chair_bernhard_0146"], episodes=2, results_dir=tmp_path)
     validate(rec, "ppo")
@@ -135,9 +135,18 @@ def test_ppo_smoke_trains_and_acts(tmp_path):
     lcfg = loaded["baseline_config"]["per_furniture"]["chair_bernhard_0146"]
     assert lcfg["training"] == {"checkpoint": str(saved)}
     assert not (again / "models").exists()  # a loaded policy is not saved again
+    # a policy of another furniture has other spaces: refused in one line, nothing written
+    code = main(["evaluate", "--tasks", "assembly-thesis", "--baselines", "ppo-oracle3d",
+                 "--budget", "smoke", "--device", "cpu", "--assets", str(ASSETS),
+                 "--furniture", "table_lack_0825", "--episodes", "1",
+                 "--results", str(tmp_path / "other"), "--checkpoint", str(saved)])
+    assert code == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert err.startswith(f"error: ppo-oracle3d: checkpoint {saved}: ") and "spaces" in err
+    assert not (tmp_path / "other").exists()
 
 
-def test_ppo_checkpoint_of_another_furniture_is_refused(tmp_path, capsys):
+def test_ppo_checkpoint_folder_without_the_furniture_is_refused(tmp_path, capsys):
     pytest.importorskip("sb3_contrib")
     missing = tmp_path / "models"
     missing.mkdir()
