@@ -20,6 +20,7 @@ the thesis' linear annealing); the encoder's state dict is saved with its metada
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 import time
 from pathlib import Path
@@ -28,6 +29,8 @@ import numpy as np
 
 from builder.errors import Assembly2DError, ConfigError, DatasetError
 from builder.geometry import rng_for, stable_seed
+
+log = logging.getLogger(__name__)
 
 FORMAT = "assembly2d.point-encoder"
 SPLITS = ("train", "test")
@@ -96,7 +99,7 @@ def sample_all(found: dict, n: int, cache: Path | None = None) -> dict:
         with np.load(cache, allow_pickle=False) as z:
             if np.array_equal(z["key"], key):
                 return {k: z[k] for k in z.files if k != "key"}
-        print(f"{cache}: made for other files or point counts; resampling", file=sys.stderr)
+        log.warning("%s: made for other files or point counts; resampling", cache)
     out = {}
     for split in SPLITS:
         files = found[split]
