@@ -332,6 +332,7 @@ def run_one(
         **rep,
         "episodes": rows,
     }
+    results.validate(record, f"<{policy_name} on {task_name}, seed {seed}>")
     if results_dir is not None:
         results.write_result(record, results_dir)
     return record

@@ -289,7 +289,6 @@ def _cmd_score(args) -> int:
         timings={"load_s": 0.0, "fit_s": 0.0, "predict_s": 0.0},
         config={"predictions": str(args.predictions)},
     )
-    results.validate(record, f"{args.predictions} (scored)")
     if args.results is not None:
         path = results.write_result(record, args.results)
         log.info("wrote %s", path)

@@ -89,7 +89,7 @@ def score_record(
         }
         for i in sample_indices(pairs)
     ]
-    return {
+    record = {
         "schema_version": results.SCHEMA_VERSION,
         "task": pairs.task,
         "baseline": baseline,
@@ -107,6 +107,9 @@ def score_record(
         "samples": samples,
         **({"training": training} if training is not None else {}),
     }
+    # every scored record meets the schema, written or not (write_result checks again)
+    results.validate(record, f"<{baseline} on {pairs.task}, seed {seed}>")
+    return record
 
 
 def run_one(
