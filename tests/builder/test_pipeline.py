@@ -333,7 +333,8 @@ def test_built_usd_passes_compliance_and_export(smoke_dataset, tmp_path):
     path = smoke_dataset / row.usd_path
     assert usd.check(path) == []
     assert usd.check(path.parent / "parts.usda") == []
-    spec = Sdf.Layer.FindOrOpen(str(path)).GetPrimAtPath(row.usd_prim)
+    layer = Sdf.Layer.FindOrOpen(str(path))  # held: a spec of a released layer is dormant
+    spec = layer.GetPrimAtPath(row.usd_prim)
     assert spec and spec.attributes["assembly2d:stateId"].default == row.state_id
     root = usd.open_state(path, row.state_id).GetDefaultPrim()
     assert root.GetAttribute("assembly2d:stateId").Get() == row.state_id

@@ -78,7 +78,8 @@ def test_layers_compose_to_the_states_and_pass_the_checker(boxes, tmp_path):
             want = transform_points(p, boxes.parts[i].vertices)
             np.testing.assert_allclose(got, want, atol=1e-6)
         # the states table's usd_prim names the variant's spec in the layer
-        spec = Sdf.Layer.FindOrOpen(str(layer)).GetPrimAtPath(usd.state_prim_path(boxes.id, s.id))
+        sdf_layer = Sdf.Layer.FindOrOpen(str(layer))  # held: specs of a released layer are dormant
+        spec = sdf_layer.GetPrimAtPath(usd.state_prim_path(boxes.id, s.id))
         assert spec and spec.attributes["assembly2d:stateId"].default == s.id
     assert one.GetRootLayer().identifier == str(layer) and not one.GetRootLayer().dirty
     # the states layer holds transforms only: geometry comes from the parts layer
