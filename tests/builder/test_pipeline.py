@@ -336,7 +336,8 @@ def test_built_usd_passes_compliance_and_export(smoke_dataset, tmp_path):
     layer = Sdf.Layer.FindOrOpen(str(path))  # held: a spec of a released layer is dormant
     spec = layer.GetPrimAtPath(row.usd_prim)
     assert spec and spec.attributes["assembly2d:stateId"].default == row.state_id
-    root = usd.open_state(path, row.state_id).GetDefaultPrim()
+    stage = usd.open_state(path, row.state_id)
+    root = stage.GetDefaultPrim()
     assert root.GetAttribute("assembly2d:stateId").Get() == row.state_id
     assert [c.GetName() for c in root.GetChildren()] == [usd.part_prim_name(i) for i in row.placed]
     assert Usd.ModelAPI(root).GetAssetVersion() == smoke_dataset.name
