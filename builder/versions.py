@@ -140,7 +140,13 @@ _TIERS_NOTE = (
 )
 
 #: OpenUSD conventions of 1.1.0 / 2.1.0 (see builder.usd).
-UNRELEASED_NOTES: tuple[str, ...] = ()
+USD_NOTE = (
+    "OpenUSD conventions: model kinds (furniture root 'assembly', parts 'component'), "
+    "provenance and the dataset version in the root's assetInfo, labels as 'assembly2d:' "
+    "attributes instead of customData, and states.usda one 'state' variant per state "
+    "(default: the complete state) instead of one prim per state; the states table's "
+    "usd_prim names the variant (/<furniture>{state=<variant>})."
+)
 
 LAYOUT_1_1 = (
     "Layout for Hugging Face (no record changed: same states, points, drawings and pairs; "
@@ -181,7 +187,7 @@ def _relayout(cfg: VersionConfig, version: str, release_date: str,
 #: difficulty tiers and mined subtle pairs added, in the Hugging Face layout, with
 #: OpenUSD conventions; 1.0.0 and 2.0.0 no longer build (their readers still read them).
 _RELEASE_1 = (
-    "Difficulty tiers. " + _TIERS_NOTE + " " + LAYOUT_1_1 + " " + " ".join(UNRELEASED_NOTES)
+    "Difficulty tiers. " + _TIERS_NOTE + " " + LAYOUT_1_1 + " " + USD_NOTE
     + " Existing states and pairs of {prev} are unchanged (same ids, views, labels, kinds, "
     "hard flags; random draws keyed as before): MINOR version."
 )
