@@ -15,8 +15,10 @@ Two measurements in one process, at a budget's image size, batch and torch threa
     float batch of the same size.
 
 The two alternate, round by round (the order swapped every round), and each is the
-median over rounds, so load from other processes weighs on both alike; ``ratio`` is
-the quotient of the medians. Inputs are synthetic (seeded drawings and clouds: the
+median over rounds; ``ratio`` is the median of the rounds' quotients (a round's two
+measurements are adjacent in time, so load from other processes weighs on both alike;
+on the shared machine the load changed 50-fold between rounds, which the quotient of
+the medians, ``ratio_of_medians``, does not survive). Inputs are synthetic (seeded drawings and clouds: the
 step's cost does not depend on their content) unless ``--data`` names a built
 dataset, whose conformity training pairs are then used.
 """
@@ -142,12 +144,15 @@ def run(*, budget: str = "cpu", encoder: str = "ppfnet", rounds: int = 7, steps:
             for f in order:
                 (train if f is train_round else resnet).append(f())
     tr, rn = statistics.median(train), statistics.median(resnet)
+    ratios = [a / b for a, b in zip(train, resnet, strict=True)]
     return {
         "train_pairs_per_s": round(tr, 2),
         "resnet18_images_per_s": round(rn, 2),
-        "ratio": round(tr / rn, 3),
+        "ratio": round(statistics.median(ratios), 3),
+        "ratio_of_medians": round(tr / rn, 3),
         "rounds": {"train_pairs_per_s": [round(v, 2) for v in train],
-                   "resnet18_images_per_s": [round(v, 2) for v in resnet]},
+                   "resnet18_images_per_s": [round(v, 2) for v in resnet],
+                   "ratio": [round(v, 3) for v in ratios]},
         "budget": budget, "encoder": encoder, "image_size": s.image_size, "batch_size": b,
         "n_points": s.n_points, "threads": n_threads, "steps_per_round": steps,
         "inputs": "synthetic" if data is None else str(data),
@@ -169,7 +174,8 @@ def main(args) -> int:
           f"{fig['rounds']['train_pairs_per_s']}")
     print(f"  bare ResNet18 {fig['resnet18_images_per_s']:8.1f} images/s  rounds "
           f"{fig['rounds']['resnet18_images_per_s']}")
-    print(f"  ratio {fig['ratio']:.3f} (target >= 0.8); point-encoder inputs prepared in "
+    print(f"  ratio {fig['ratio']:.3f} (median of the rounds' {fig['rounds']['ratio']}; "
+          f"target >= 0.8); point-encoder inputs prepared in "
           f"{fig['prepare_s']:.2f} s; load average {fig['loadavg_before']} -> "
           f"{fig['loadavg_after']}")
     if args.json:

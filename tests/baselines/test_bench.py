@@ -1,5 +1,7 @@
 import json
 
+import numpy as np
+
 from baselines.__main__ import main
 
 
@@ -9,8 +11,10 @@ def test_bench_json_last_line(capsys):
     out = capsys.readouterr().out.strip().splitlines()
     fig = json.loads(out[-1])
     assert fig["train_pairs_per_s"] > 0 and fig["resnet18_images_per_s"] > 0
-    assert abs(fig["ratio"] - fig["train_pairs_per_s"] / fig["resnet18_images_per_s"]) < 1e-2
-    assert len(fig["rounds"]["train_pairs_per_s"]) == 2
+    r = fig["rounds"]
+    assert len(r["train_pairs_per_s"]) == len(r["ratio"]) == 2
+    assert abs(fig["ratio"] - np.median(np.array(r["train_pairs_per_s"])
+                                        / np.array(r["resnet18_images_per_s"]))) < 1e-2
     assert (fig["image_size"], fig["batch_size"], fig["threads"]) == (32, 16, 1)
     assert "ratio" in out[-2]
 
