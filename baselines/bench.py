@@ -18,9 +18,9 @@ The two alternate, round by round (the order swapped every round), and each is t
 median over rounds; ``ratio`` is the median of the rounds' quotients (a round's two
 measurements are adjacent in time, so load from other processes weighs on both alike;
 on the shared machine the load changed 50-fold between rounds, which the quotient of
-the medians, ``ratio_of_medians``, does not survive). Inputs are synthetic (seeded drawings and clouds: the
-step's cost does not depend on their content) unless ``--data`` names a built
-dataset, whose conformity training pairs are then used.
+the medians, ``ratio_of_medians``, does not survive). Inputs are synthetic (seeded
+drawings and clouds: the step's cost does not depend on their content) unless
+``--data`` names a built dataset, whose conformity training pairs are then used.
 """
 
 from __future__ import annotations
