@@ -397,6 +397,20 @@ def _cmd_export_usd(args) -> int:
     return 0
 
 
+def _cmd_browse(args) -> int:
+    from builder import browse
+
+    site = browse.write_site(
+        args.data,
+        args.out,
+        per_group=args.per_group,
+        workers=args.workers,
+        progress=not args.quiet,
+    )
+    print(f"wrote {site / 'index.html'}")
+    return 0
+
+
 def _add_dataset_commands(sub) -> None:
     p = sub.add_parser("build", help="build a dataset version")
     p.add_argument("--version", required=True, help="1 (newest 1.x.y), 1.0 or 1.0.0")
@@ -415,6 +429,20 @@ def _add_dataset_commands(sub) -> None:
     p = sub.add_parser("verify", help="check a built dataset against its MANIFEST and schemas")
     p.add_argument("data", metavar="DATA_DIR")
     p.set_defaults(func=_cmd_verify)
+
+    p = sub.add_parser("browse", help="write a static HTML browser of a built dataset")
+    p.add_argument("data", metavar="DATA_DIR", help="a built dataset, OUT/assembly2d/VERSION")
+    p.add_argument("--out", required=True, metavar="SITE", help="site folder (new or a site)")
+    p.add_argument(
+        "--per-group",
+        type=int,
+        default=6,
+        metavar="N",
+        help="states drawn per furniture: N incomplete and N per error family (default 6)",
+    )
+    p.add_argument("--workers", type=int, default=None, help="default: all cores")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_browse)
 
     p = sub.add_parser("export-usd", help="write one state as a standalone USD file")
     p.add_argument("state", metavar="STATE_ID")
