@@ -74,9 +74,9 @@ class Browser:
         self._reader.start()
         targets = self.send("Target.getTargets")["targetInfos"]
         page = next(t for t in targets if t["type"] == "page")
-        self.session = self.send(
-            "Target.attachToTarget", targetId=page["targetId"], flatten=True
-        )["sessionId"]
+        self.session = self.send("Target.attachToTarget", targetId=page["targetId"], flatten=True)[
+            "sessionId"
+        ]
         for method in ("Page.enable", "Runtime.enable", "Log.enable"):
             self.send(method, session=True)
         self.send(
