@@ -45,9 +45,11 @@ FAMILIES = ("wrong_angle", "wrong_site", "wrong_face", "wrong_end")
 N_DRAWINGS = 8
 #: Default number of drawn states per kind (incomplete) and per error family.
 PER_GROUP = 6
-#: State thumbnails: side in pixels and camera azimuth (degrees).
+#: State thumbnails: side in pixels, and the azimuths (degrees) tried per furniture: the one
+#: whose complete-furniture drawing has the most ink is used for all its states (a side
+#: view of a bookcase is a bare board).
 THUMB_SIZE = 192
-THUMB_AZIMUTH = 30.0
+THUMB_AZIMUTHS = (30.0, 120.0, 210.0, 300.0)
 
 _REQUIRED = (
     "dataset_info.json",
@@ -297,7 +299,8 @@ def build_furniture_assets(
 
     Returns
     -------
-    dict with ``furniture_id`` and ``drawn`` (state ids drawn).
+    dict with ``furniture_id``, ``drawn`` (state ids drawn), ``azimuth`` (of the
+    thumbnails) and ``view`` (file name of the drawing with the most ink).
     """
     from builder import render
     from builder.camera import Camera
@@ -309,16 +312,21 @@ def build_furniture_assets(
             raise DatasetError(f"{src}: drawing listed in tables/views.parquet is missing")
         with atomic_path(out / "views" / f"{int(v['azimuth']):03d}.png") as tmp:
             shutil.copyfile(src, tmp)
+    best_view = _most_ink([out / "views" / f"{int(v['azimuth']):03d}.png" for v in views])
     in_table = {r["state_id"] for r in rows}
     order = [
         s
         for s in assembly_order(root_p, furniture_id, clouds=True)
         if s["state_id"] not in in_table
     ]
+    result = {"furniture_id": furniture_id, "drawn": [], "azimuth": None, "view": best_view}
     if not rows and not order:
-        return {"furniture_id": furniture_id, "drawn": []}
+        return result
     scenes = UsdScenes(root_p, furniture_id)
-    camera = Camera(THUMB_AZIMUTH, size=THUMB_SIZE)
+    whole = render.LineRenderer(scenes.meshes(scenes.targets), name=furniture_id)
+    ink = [int((whole.render(Camera(a, size=THUMB_SIZE)) < 128).sum()) for a in THUMB_AZIMUTHS]
+    azimuth = THUMB_AZIMUTHS[int(np.argmax(ink))]
+    camera = Camera(azimuth, size=THUMB_SIZE)
     clouds = _clouds(root_p, rows) if rows else {}
     todo = [(r["state_id"], scenes.poses(r["usd_prim"]), clouds[r["state_id"]]) for r in rows]
     for s in order:
@@ -328,7 +336,21 @@ def build_furniture_assets(
         img = render.LineRenderer(scenes.meshes(poses), name=sid).render(camera)
         atomic_write_bytes(out / "states" / f"{sid}.png", render.encode_png(img))
         atomic_write_text(out / "clouds" / f"{sid}.js", cloud_script(sid, points))
-    return {"furniture_id": furniture_id, "drawn": sorted(sid for sid, _, _ in todo)}
+    result.update(drawn=sorted(sid for sid, _, _ in todo), azimuth=azimuth)
+    return result
+
+
+def _most_ink(paths: list[Path]) -> str | None:
+    """The name of the drawing with the most ink (the index thumbnail); None without any."""
+    import cv2
+
+    best, most = None, -1
+    for p in paths:
+        img = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)
+        n = -1 if img is None else int((img < 128).sum())
+        if n > most:
+            best, most = p.name, n
+    return best
 
 
 # ------------------------------------------------------------------------ site
@@ -438,16 +460,16 @@ def write_site(
         plans.append((str(ds.root), str(site), fid, rows, views))
         pages.append((f, st, order, set(drawn), views))
 
-    _run(plans, workers, progress)
+    results = _run(plans, workers, progress)
 
     cards = []
     for f, st, order, drawn, views in pages:
         fid = f["furniture_id"]
         complete = st.loc[st["kind"] == "complete", "state_id"].tolist()
-        thumb_views = [v for v in views if int(v["azimuth"]) >= 0]
+        res = results[fid]
         thumb = (
-            f"f/{fid}/views/{int(thumb_views[0]['azimuth']):03d}.png"
-            if thumb_views
+            f"f/{fid}/views/{res['view']}"
+            if res["view"]
             else (f"f/{fid}/states/{complete[0]}.png" if complete else None)
         )
         counts = _counts(st)
@@ -490,6 +512,7 @@ def write_site(
             kinds=KINDS,
             families=FAMILIES,
             default_state=complete[0] if complete else (records[0]["id"] if records else ""),
+            azimuth=res["azimuth"] if res["azimuth"] is not None else THUMB_AZIMUTHS[0],
             per_group=per_group,
             n_drawn=len(drawn),
         )
@@ -510,11 +533,17 @@ def _plain(value):
     return value.item() if isinstance(value, np.generic) else value
 
 
-def _run(plans: list[tuple], workers: int | None, progress: bool) -> None:
-    """Run :func:`build_furniture_assets` for every plan, in processes when ``workers > 1``."""
+def _run(plans: list[tuple], workers: int | None, progress: bool) -> dict[str, dict]:
+    """:func:`build_furniture_assets` for every plan, in processes when ``workers > 1``.
+
+    Returns
+    -------
+    results : dict furniture id -> the unit's result
+    """
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
 
     workers = max(1, min(workers or os.cpu_count() or 1, len(plans) or 1))
+    results = {}
     with Progress(
         "[progress.description]{task.description}",
         BarColumn(),
@@ -525,17 +554,19 @@ def _run(plans: list[tuple], workers: int | None, progress: bool) -> None:
         task = bar.add_task("drawing states", total=len(plans))
         if workers == 1:
             for p in plans:
-                build_furniture_assets(*p)
+                results[p[2]] = build_furniture_assets(*p)
                 bar.advance(task)
-            return
+            return results
         import concurrent.futures as cf
         import multiprocessing as mp
 
         # spawn, as the build does: no forked Embree state
         with cf.ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
-            # longest first (most states to draw) so the pool ends together
+            # most states first so the workers finish together
             order = sorted(plans, key=lambda p: (-len(p[3]), p[2]))
             futures = [pool.submit(build_furniture_assets, *p) for p in order]
             for fut in cf.as_completed(futures):
-                fut.result()
+                res = fut.result()
+                results[res["furniture_id"]] = res
                 bar.advance(task)
+    return results

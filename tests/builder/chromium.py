@@ -9,6 +9,7 @@ uncaught exceptions and failed loads, and takes screenshots.
 from __future__ import annotations
 
 import base64
+import fcntl
 import json
 import os
 import queue
@@ -39,6 +40,11 @@ class Browser:
         self._profile = tempfile.mkdtemp(prefix="a2d-chromium-")
         to_child_r, self._to_child = os.pipe()
         self._from_child, from_child_w = os.pipe()
+        # the child's ends above fd 9, so putting them on fds 3 and 4 overwrites neither
+        moved = [fcntl.fcntl(fd, fcntl.F_DUPFD, 10) for fd in (to_child_r, from_child_w)]
+        os.close(to_child_r)
+        os.close(from_child_w)
+        to_child_r, from_child_w = moved
         args = [
             binary,
             "--headless=new",
@@ -55,10 +61,10 @@ class Browser:
             f"--window-size={width},{height}",
             "about:blank",
         ]
-        # the shell puts our pipe ends on the fds Chromium expects
-        cmd = f'exec 3<&{to_child_r} 4>&{from_child_w}; exec "$@"'
+        # bash (dash only takes one-digit fds) puts our pipe ends on the fds Chromium reads
+        cmd = f'exec 3<&{to_child_r} 4>&{from_child_w} {to_child_r}<&- {from_child_w}>&-; exec "$@"'
         self.proc = subprocess.Popen(
-            ["/bin/sh", "-c", cmd, "sh", *args],
+            [shutil.which("bash") or "/bin/bash", "-c", cmd, "bash", *args],
             pass_fds=(to_child_r, from_child_w),
             stdin=subprocess.DEVNULL,
             stdout=subprocess.DEVNULL,

@@ -14,7 +14,7 @@
   let shown = PAGE;
   let matched = [];
   let selected = null;
-  const viewer = new A2D.Viewer(document.getElementById("viewer"));
+  const viewer = new A2D.Viewer(document.getElementById("viewer"), page.azimuth);
 
   function el(tag, cls, text) {
     const e = document.createElement(tag);

@@ -40,7 +40,8 @@
     out[k + 2] = 0.85 - 0.7 * t;
   }
 
-  A2D.Viewer = function (el) {
+  // azimuth: degrees from +x towards +y, as the drawings' camera
+  A2D.Viewer = function (el, azimuth) {
     this.el = el;
     this.ok = typeof THREE !== "undefined" && webgl();
     if (!this.ok) {
@@ -57,7 +58,8 @@
     this.scene.background = new THREE.Color(0xffffff);
     const cam = (this.camera = new THREE.PerspectiveCamera(35, w / h, 0.01, 100));
     cam.up.set(0, 0, 1); // the dataset's frame is +z up
-    cam.position.set(0.78, 0.62, 0.5);
+    const a = ((azimuth === undefined ? 30 : azimuth) * Math.PI) / 180;
+    cam.position.set(1.0 * Math.cos(a), 1.0 * Math.sin(a), 0.5);
     this.controls = new THREE.OrbitControls(cam, r.domElement);
     this.controls.target.set(0, 0, 0);
     this.controls.update();
