@@ -526,7 +526,34 @@ def write_site(
         per_group=per_group,
     )
     atomic_write_text(site / "index.html", index)
+    _remove_stale(site, _expected_files(site, pages, results))
     return site
+
+
+def _expected_files(site: Path, pages: list[tuple], results: dict[str, dict]) -> set[Path]:
+    """Every file this run wrote (pages, static files, images, clouds)."""
+    from importlib import resources
+
+    static = resources.files("builder") / "browse_site" / "static"
+    files = {site / SITE_MARKER, site / "index.html"}
+    files |= {site / "static" / e.name for e in static.iterdir() if e.is_file()}
+    for f, _, _, _, views in pages:
+        folder = site / "f" / f["furniture_id"]
+        files.add(folder / "index.html")
+        files |= {folder / "views" / f"{int(v['azimuth']):03d}.png" for v in views}
+        for sid in results[f["furniture_id"]]["drawn"]:
+            files |= {folder / "states" / f"{sid}.png", folder / "clouds" / f"{sid}.js"}
+    return files
+
+
+def _remove_stale(site: Path, keep: set[Path]) -> None:
+    """Delete what an earlier run left in the site (another sample, a removed furniture)."""
+    for path in sorted(site.rglob("*"), reverse=True):  # children before their folders
+        if path.is_file() or path.is_symlink():
+            if path not in keep:
+                path.unlink()
+        elif path.is_dir() and not any(path.iterdir()):
+            path.rmdir()
 
 
 def _plain(value):

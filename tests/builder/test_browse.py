@@ -157,10 +157,16 @@ def test_sample_is_deterministic_and_covers_every_family():
     assert browse.sample_states(df, 0) == ["s-c"]
 
 
-def test_same_bytes_with_any_worker_count(site, dataset, tmp_path):
+def test_same_bytes_with_any_worker_count_and_over_an_earlier_site(site, dataset, tmp_path):
     other = tmp_path / "site"
     browse.write_site(dataset, other, per_group=2, workers=1, progress=False)
     assert _hashes(other) == _hashes(site)
+    # rewriting a site made with a bigger sample leaves nothing of it behind
+    again = tmp_path / "again"
+    browse.write_site(dataset, again, per_group=5, workers=2, progress=False)
+    assert len(_hashes(again)) > len(_hashes(site))
+    browse.write_site(dataset, again, per_group=2, workers=2, progress=False)
+    assert _hashes(again) == _hashes(site)
 
 
 # ------------------------------------------------------------------- bad input
