@@ -58,8 +58,10 @@
     this.scene.background = new THREE.Color(0xffffff);
     const cam = (this.camera = new THREE.PerspectiveCamera(35, w / h, 0.01, 100));
     cam.up.set(0, 0, 1); // the dataset's frame is +z up
-    const a = ((azimuth === undefined ? 30 : azimuth) * Math.PI) / 180;
-    cam.position.set(1.0 * Math.cos(a), 1.0 * Math.sin(a), 0.5);
+    // the drawings' camera direction (elevation 27.94 deg), at a distance where the sphere
+    // bounding any normalized furniture (radius 0.433 m) fits the 35 deg field of view
+    const a = ((azimuth === undefined ? 30 : azimuth) * Math.PI) / 180, e = 0.4877, d = 1.55;
+    cam.position.set(d * Math.cos(e) * Math.cos(a), d * Math.cos(e) * Math.sin(a), d * Math.sin(e));
     this.controls = new THREE.OrbitControls(cam, r.domElement);
     this.controls.target.set(0, 0, 0);
     this.controls.update();
