@@ -33,11 +33,6 @@ def _pxr():
     return Sdf
 
 
-def _matrix(value) -> np.ndarray:
-    """``(4, 4) float64`` column-vector matrix of a USD ``Matrix4d`` (row-vector)."""
-    return np.array(value, dtype=np.float64).reshape(4, 4).T
-
-
 class UsdScenes:
     """Part meshes and state poses of one dataset, read from its USD layers (memoized)."""
 
@@ -62,32 +57,16 @@ class UsdScenes:
 
         if furniture_id not in self._parts:
             path = (self.root / usd_path).parent / "parts.usda"
-            layer = self._layer(path)
-            root = layer.GetPrimAtPath(f"/{usd.identifier(furniture_id)}")
-            if root is None:
-                raise DatasetError(f"{path}: no root prim for {furniture_id!r}")
-            norm = _matrix(root.customData["normalization"])
-            meshes = {}
-            for child in root.nameChildren:
-                idx = int(child.customData["part_index"])
-                pts = np.array(child.attributes["points"].default, dtype=np.float64)
-                faces = np.array(child.attributes["faceVertexIndices"].default, dtype=np.int64)
-                meshes[idx] = (pts.reshape(-1, 3), faces.reshape(-1, 3))
-            ordered = [meshes[i] for i in range(len(meshes))]
+            norm, parts = usd.read_parts(path, furniture_id)
+            ordered = [parts[i][:2] for i in range(len(parts))]
             self._parts[furniture_id] = (render.LineRenderer.prepare(ordered, furniture_id), norm)
         return self._parts[furniture_id]
 
     def poses(self, usd_path: str, prim: str) -> dict[int, np.ndarray]:
-        """Part index -> pose (assembled frame) of a state prim of ``states.usda``."""
-        path = self.root / usd_path
-        spec = self._layer(path).GetPrimAtPath(prim)
-        if spec is None:
-            raise DatasetError(f"{path}: no state prim {prim}")
-        out = {}
-        for child in spec.nameChildren:
-            idx = int(child.name.rsplit("_", 1)[1])
-            out[idx] = _matrix(child.attributes["xformOp:transform"].default)
-        return out
+        """Part index -> pose (assembled frame) of a state of ``states.usda``."""
+        from builder import usd
+
+        return usd.read_state_poses(self._layer(self.root / usd_path), prim)
 
 
 def best_line_f1(stack_lines: np.ndarray, stack_dist: np.ndarray, drawing: difficulty.Drawing,

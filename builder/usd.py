@@ -470,3 +470,50 @@ def check(path: str | os.PathLike) -> list[str]:
         for e in context.Validate(stage)
         if not e.HasNoError()
     ] + model_problems(stage)
+
+
+# ---------------------------------------------------------------------- reading
+def _row_matrix(m) -> np.ndarray:
+    """``(4, 4) float64`` column-vector pose from a USD (row-vector) matrix."""
+    return np.array(m, dtype=np.float64).reshape(4, 4).T
+
+
+def read_parts(path: str | os.PathLike, furniture_id: str):
+    """The part meshes of a ``parts.usda`` written by :func:`write_parts_layer`.
+
+    Returns
+    -------
+    normalization : (4, 4) float64
+        The furniture's normalization (assembled frame -> normalized frame).
+    parts : dict
+        Part index -> ``(vertices (n, 3) float64, faces (m, 3) int64, target (4, 4)
+        float64)``, the mesh in the part frame and its assembled pose.
+    """
+    _, Sdf, _ = _pxr()
+    layer = Sdf.Layer.FindOrOpen(str(path))
+    if layer is None:
+        raise DatasetError(f"{path}: missing or not a USD layer")
+    root = layer.GetPrimAtPath(f"/{identifier(furniture_id)}")
+    norm = root.attributes.get(f"{NAMESPACE}:normalization") if root else None
+    if norm is None:
+        raise DatasetError(f"{path}: no root prim with a normalization for {furniture_id}")
+    parts = {}
+    for mesh in root.nameChildren:
+        attrs = mesh.attributes
+        index = int(attrs[f"{NAMESPACE}:partIndex"].default)
+        verts = np.asarray(attrs["points"].default, dtype=np.float64).reshape(-1, 3)
+        faces = np.asarray(attrs["faceVertexIndices"].default, dtype=np.int64).reshape(-1, 3)
+        parts[index] = (verts, faces, _row_matrix(attrs["xformOp:transform"].default))
+    return _row_matrix(norm.default), parts
+
+
+def read_state_poses(layer, usd_prim: str) -> dict[int, np.ndarray]:
+    """Part index -> ``(4, 4) float64`` pose of the state at ``usd_prim`` (the states
+    table's column: the variant path ``/<furniture>{state=<variant>}``) of an opened
+    ``states.usda`` ``Sdf.Layer``, read without composing the stage."""
+    spec = layer.GetPrimAtPath(usd_prim)
+    if spec is None:
+        raise DatasetError(f"{layer.identifier}: no state {usd_prim}")
+    return {int(child.name.rsplit("_", 1)[1]):
+            _row_matrix(child.attributes["xformOp:transform"].default)
+            for child in spec.nameChildren}

@@ -200,7 +200,7 @@ V1_1_0 = _relayout(
         tiers=Tiers(subtle_outline_iou=0.95),
         mined_subtle_per_furniture={"train": 50, "val": 50, "test": 300},
     ),
-    "1.1.0", "2026-12-15", _RELEASE_1.format(prev="1.0.0"),
+    "1.1.0", "2026-12-15", _RELEASE_1.replace("{prev}", "1.0.0"),
 )
 V1_0_0 = dataclasses.replace(V1_0_0, superseded_by="1.1.0")
 
@@ -262,7 +262,7 @@ V2_1_0 = _relayout(
         mined_subtle_per_furniture={"train": 10, "val": 20, "test": 60},
         mine_candidates_per_subtle={"train": 4, "val": 4, "test": 15},
     ),
-    "2.1.0", "2026-12-15", _RELEASE_1.format(prev="2.0.0"),
+    "2.1.0", "2026-12-15", _RELEASE_1.replace("{prev}", "2.0.0"),
 )
 VERSIONS: dict[str, VersionConfig] = {
     v.version: v
