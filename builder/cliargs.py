@@ -68,7 +68,9 @@ IMAGE_PX = int_range(16, 8192)
 
 
 def writable_dir(path: str | os.PathLike, what: str = "--out") -> Path:
-    """Create ``path`` (with parents) and check a file can be written in it.
+    """Check that ``path`` can be written: it, or its nearest existing parent, takes a file.
+
+    Nothing is created (a command that fails later leaves no empty folder behind).
 
     Raises
     ------
@@ -79,9 +81,9 @@ def writable_dir(path: str | os.PathLike, what: str = "--out") -> Path:
     for q in (p, *p.parents):
         if q.exists() and not q.is_dir():
             raise ConfigError(f"{what} {p}: cannot write there ({q} is a file, not a folder)")
+    existing = next(q for q in (p, *p.parents) if q.exists())
     try:
-        p.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryFile(dir=p):
+        with tempfile.TemporaryFile(dir=existing):
             pass
     except OSError as exc:
         reason = exc.strerror or type(exc).__name__

@@ -119,7 +119,7 @@ def _cloud_array(arrays) -> pa.Array:
     )
 
 
-def _batch(batch, data: Path, view_path: dict, images: dict, clouds, arrow_schema) -> pa.Table:
+def _batch(batch, data: Path, view_path: dict, images: dict, reader, arrow_schema) -> pa.Table:
     """One row group: the pairs of ``batch`` (a DataFrame indexed by pair id) joined."""
     kind_index = {k: i for i, k in enumerate(schema.PAIR_KINDS)}
     for v in batch.view_id:
@@ -128,7 +128,9 @@ def _batch(batch, data: Path, view_path: dict, images: dict, clouds, arrow_schem
             if not png.is_file():
                 raise DatasetError(f"{png}: missing drawing")
             images[v] = png.read_bytes()
-    got = [clouds.get(sid) for sid in batch.state_id]
+    # the states' clouds, each shard read once per batch; not cached (one pass)
+    pts, nrm = reader.clouds(list(batch.state_id), normals=True, cache=False)
+    got = list(zip(pts, nrm, strict=True))
     columns = {
         "pair_id": list(batch.index),
         "image": [{"bytes": images[v], "path": None} for v in batch.view_id],
@@ -159,7 +161,7 @@ def export(data: str | os.PathLike, out: str | os.PathLike, progress: bool = Tru
     from rich.console import Console
     from rich.progress import Progress
 
-    from builder.data import _Clouds
+    from builder.reader import DatasetReader
 
     data, out = Path(data), Path(out)
     info_path = data / "dataset_info.json"
@@ -169,11 +171,9 @@ def export(data: str | os.PathLike, out: str | os.PathLike, progress: bool = Tru
     info = json.loads(info_path.read_text())
     feats = features()
     arrow_schema = feats.arrow_schema
-    pairs = schema.read_table(data, "pairs").to_pandas()
-    views = schema.read_table(data, "views").to_pandas()
-    states = schema.read_table(data, "states").to_pandas()
+    reader = DatasetReader(data)
+    pairs, views = reader.pairs, reader.views
     view_path = dict(zip(views.view_id, views.path, strict=True))
-    clouds = _Clouds(data, states)
     splits = {s: sorted(pairs.pair_id[pairs.split == s]) for s in schema.SPLITS}
     splits = {s: ids for s, ids in splits.items() if ids}
     by_id = pairs.set_index("pair_id")
@@ -192,7 +192,7 @@ def export(data: str | os.PathLike, out: str | os.PathLike, progress: bool = Tru
                     with pq.ParquetWriter(path, arrow_schema, compression="zstd") as writer:
                         for j in range(0, len(chunk), ROW_GROUP):
                             batch = by_id.loc[chunk[j : j + ROW_GROUP]]
-                            table = _batch(batch, data, view_path, images, clouds, arrow_schema)
+                            table = _batch(batch, data, view_path, images, reader, arrow_schema)
                             writer.write_table(table, row_group_size=ROW_GROUP)
                             bar.advance(task, len(batch))
         counts = {s: len(ids) for s, ids in splits.items()}

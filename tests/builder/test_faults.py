@@ -27,11 +27,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from builder import layout, lock, pipeline
+from builder import layout, lock, pipeline, versions
 from tests.builder.assets_path import ikea_assets
 
 REPO = Path(__file__).resolve().parents[2]
-TAG = "2.0.0+smoke"
+TAG = f"{versions.resolve(2).version}+smoke"
 MARK = "ASSEMBLY2D_FAULT_TEST"
 
 pytestmark = pytest.mark.skipif(not Path("/proc/self/environ").exists(), reason="needs /proc")
@@ -228,7 +228,7 @@ def test_keep_going_failure_is_retried_after_fix(tmp_path, mark):
         )
 
     out = tmp_path / "out"
-    root = out / "assembly2d" / "1.0.0+smoke"
+    root = out / "assembly2d" / f"{versions.resolve(1).version}+smoke"
     kept = v1(out, "--keep-going")
     assert kept.returncode == 1 and "leg1.stl" in kept.stderr
     leg.write_bytes(saved)  # the user fixes the assets and runs the same command again
@@ -239,7 +239,7 @@ def test_keep_going_failure_is_retried_after_fix(tmp_path, mark):
     assert [f["furniture_id"] for f in info["furniture"]] == sorted(ids)
     assert v1(tmp_path / "clean").returncode == 0
     _same_manifest(
-        tmp_path / "clean" / "assembly2d" / "1.0.0+smoke" / "MANIFEST", root / "MANIFEST"
+        tmp_path / "clean" / "assembly2d" / root.name / "MANIFEST", root / "MANIFEST"
     )
     _no_leftovers(mark)
 
