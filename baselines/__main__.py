@@ -28,10 +28,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from builder.errors import run_cli
 
     args = build_parser().parse_args(argv)
     if args.command == "bench":
+        # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
         from baselines import bench
 
         return run_cli(bench.main, args)

@@ -46,9 +46,13 @@ def synthetic_inputs(settings, n_states: int = 512, n_pairs: int = 2048, seed: i
     ``settings.n_points`` points, as many drawings (line-like: white with dark
     strokes), and ``n_pairs`` pairs between them.
     """
+    # lazy: torch is heavy; only code that builds a model imports it
     import torch
 
+    # lazy: torch is heavy; only code that builds a model imports it
     from baselines import models
+
+    # lazy: torch is heavy; only code that builds a model imports it
     from baselines.assemblerl2d.training import Inputs
 
     rng = np.random.default_rng(seed)
@@ -74,10 +78,19 @@ def synthetic_inputs(settings, n_states: int = 512, n_pairs: int = 2048, seed: i
 
 def dataset_inputs(root: str | Path, settings, n_pairs: int = 2048):
     """Inputs of (a fixed sample of) a built dataset's conformity training pairs."""
+    # lazy: torch is heavy; only code that builds a model imports it
     from baselines.assemblerl2d.training import load_inputs
+
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from benchmark.data import BenchmarkData
+
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from benchmark.registry import get_task
+
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from benchmark.runner import cap_pairs
+
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from builder.geometry import rng_for
 
     data = BenchmarkData(root)
@@ -89,11 +102,19 @@ def dataset_inputs(root: str | Path, settings, n_pairs: int = 2048):
 def run(*, budget: str = "cpu", encoder: str = "ppfnet", rounds: int = 7, steps: int = 12,
         data: str | Path | None = None, threads: int | None = None) -> dict:
     """Measure both rates (see the module docstring); returns the figures."""
+    # lazy: torch is heavy; only code that builds a model imports it
     import torch
+
+    # lazy: torch is heavy; only code that builds a model imports it
     import torchvision
 
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from baselines.assemblerl2d import encoder_kwargs, settings_for, threads_of
+
+    # lazy: torch is heavy; only code that builds a model imports it
     from baselines.assemblerl2d import training as T
+
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from builder.errors import ConfigError
 
     if encoder not in ENCODERS:

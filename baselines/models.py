@@ -175,6 +175,7 @@ def point_encoder(kind: str, **kwargs) -> nn.Module:
     try:
         cls = POINT_ENCODERS[kind]
     except KeyError:
+        # lazy: optional dependency: a missing one gets a clear message
         from builder.errors import UnknownNameError
 
         raise UnknownNameError("point encoder", kind, POINT_ENCODERS) from None

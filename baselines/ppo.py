@@ -38,7 +38,10 @@ GRAPH_KEYS = ("nodes", "adjacency", "node_mask")
 
 def _sb3():
     try:
+        # lazy: optional dependency: a missing one gets a clear message
         import sb3_contrib
+
+        # lazy: optional dependency: a missing one gets a clear message
         import stable_baselines3
     except ImportError:
         raise MissingDependencyError("sb3-contrib", "rl") from None
@@ -62,13 +65,20 @@ class _PPO(Policy):
                              "load instead of training"}
 
     def fit(self, make_env) -> None:
+        # lazy: torch is heavy; only code that builds a model imports it
         import torch
 
         sb3c, sb3 = _sb3()
+        # lazy: optional extra 'rl'
         from stable_baselines3.common.callbacks import BaseCallback
+
+        # lazy: optional extra 'rl'
         from stable_baselines3.common.monitor import Monitor
+
+        # lazy: optional extra 'rl'
         from stable_baselines3.common.vec_env import DummyVecEnv
 
+        # lazy: optional extra 'rl'
         from baselines._graph import GraphExtractor
 
         steps = TIMESTEPS[self.budget.name] if self.budget.name in TIMESTEPS else TIMESTEPS["cpu"]
@@ -134,7 +144,10 @@ class _PPO(Policy):
     def load(self, path: str | os.PathLike, make_env) -> None:
         """Load a saved policy for the furniture of ``make_env()`` instead of training."""
         sb3c, _ = _sb3()
+        # lazy: optional extra 'rl'
         from stable_baselines3.common.monitor import Monitor
+
+        # lazy: optional extra 'rl'
         from stable_baselines3.common.vec_env import DummyVecEnv
 
         path = Path(path)

@@ -74,6 +74,7 @@ def sample_mesh(path: Path, n: int) -> tuple[np.ndarray, np.ndarray]:
     -------
     points, normals : (n, 3) float32
     """
+    # lazy: trimesh is slow to import; only mesh work needs it
     import trimesh
 
     try:
@@ -95,6 +96,7 @@ def sample_mesh(path: Path, n: int) -> tuple[np.ndarray, np.ndarray]:
 
 def sample_all(found: dict, n: int, cache: Path | None = None) -> dict:
     """Points, normals and labels of every split (read from / written to ``cache``)."""
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from benchmark.progress import track
 
     key = np.array([str(n), *[f"{s}:{p}" for s in SPLITS for p, _ in found[s]]])
@@ -113,6 +115,7 @@ def sample_all(found: dict, n: int, cache: Path | None = None) -> dict:
         out[f"{split}_points"], out[f"{split}_normals"] = pts, nrm
         out[f"{split}_labels"] = np.array([c for _, c in files], np.int64)
     if cache is not None:
+        # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
         from builder.store import atomic_path
 
         with atomic_path(cache) as tmp:
@@ -142,11 +145,19 @@ def pretrain(
         tensors), ``classes``, ``n_points``, ``epochs``, ``seed``, ``curves`` (per epoch:
         ``train_loss``, ``train_accuracy``, ``test_accuracy``), ``n_train``, ``n_test``.
     """
+    # lazy: torch is heavy; only code that builds a model imports it
     import torch
+
+    # lazy: torch is heavy; only code that builds a model imports it
     from torch import nn
+
+    # lazy: torch is heavy; only code that builds a model imports it
     from torch.utils.data import DataLoader, RandomSampler, TensorDataset
 
+    # lazy: torch is heavy; only code that builds a model imports it
     from baselines import models
+
+    # lazy: torch is heavy; only code that builds a model imports it
     from baselines.assemblerl2d.training import torch_context
 
     with torch_context(device, threads):
@@ -206,6 +217,7 @@ def pretrain(
 
 
 def _accuracy(enc, head, points, normals, labels, batch_size: int, device: str):
+    # lazy: torch is heavy; only code that builds a model imports it
     import torch
 
     if not len(labels):
@@ -221,6 +233,7 @@ def _accuracy(enc, head, points, normals, labels, batch_size: int, device: str):
 
 
 def parser() -> argparse.ArgumentParser:
+    # lazy: torch is heavy; only code that builds a model imports it
     from baselines.models import POINT_ENCODERS
 
     ap = argparse.ArgumentParser(prog="python -m baselines.pretrain",
@@ -253,7 +266,10 @@ def parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     try:
+        # lazy: optional dependency: a missing one gets a clear message
         from benchmark.budget import resolve_device
+
+        # lazy: optional dependency: a missing one gets a clear message
         from benchmark.results import atomic_write
 
         for name in ("epochs", "points", "batch_size", "threads"):
@@ -271,8 +287,10 @@ def main(argv: list[str] | None = None) -> int:
                         threads=args.threads)
         blob["source"] = str(Path(args.modelnet40))
         out = Path(args.out or f"pretrained/{args.encoder}-modelnet40.pt")
+        # lazy: optional dependency: a missing one gets a clear message
         import io
 
+        # lazy: optional dependency: a missing one gets a clear message
         import torch
 
         buf = io.BytesIO()
@@ -287,7 +305,10 @@ def main(argv: list[str] | None = None) -> int:
 
 def _own(args) -> int:
     """``--data``: both own-data checkpoints, in the cache or under ``--out``."""
+    # lazy: torch is heavy; only code that builds a model imports it
     from baselines.assemblerl2d import encoder_kwargs, pretraining, settings_for
+
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from benchmark.data import BenchmarkData
 
     data = BenchmarkData(args.data)

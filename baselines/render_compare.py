@@ -23,11 +23,12 @@ from benchmark.data import PairSet
 from benchmark.interfaces import Baseline
 from benchmark.progress import track
 from benchmark.registry import register_baseline
-from builder import camera, difficulty, render
+from builder import camera, difficulty, render, usd
 from builder.errors import DatasetError
 
 
 def _pxr():
+    # lazy: usd-core is heavy; only USD output needs it
     from pxr import Sdf
 
     return Sdf
@@ -53,7 +54,6 @@ class UsdScenes:
 
     def parts(self, furniture_id: str, usd_path: str):
         """``(prepared parts, normalization (4, 4))`` of a furniture's ``parts.usda``."""
-        from builder import render, usd
 
         if furniture_id not in self._parts:
             path = (self.root / usd_path).parent / "parts.usda"
@@ -64,7 +64,6 @@ class UsdScenes:
 
     def poses(self, usd_path: str, prim: str) -> dict[int, np.ndarray]:
         """Part index -> pose (assembled frame) of a state of ``states.usda``."""
-        from builder import usd
 
         return usd.read_state_poses(self._layer(self.root / usd_path), prim)
 

@@ -41,8 +41,9 @@ import numpy as np
 from benchmark import results
 from benchmark.budget import Budget
 from benchmark.interfaces import AssemblyTask, Policy
-from benchmark.metrics import ASSEMBLY_METRICS
+from benchmark.metrics import ASSEMBLY_METRICS, cluster_bootstrap_weights
 from benchmark.registry import get_baseline, get_task, register_task
+from builder import assets as assets_mod
 from builder.errors import ConfigError
 from builder.geometry import rng_for, stable_seed
 from builder.versions import V1_SPLITS
@@ -74,7 +75,6 @@ ASSEMBLY_THESIS = register_task(AssemblyTask(
 # ----------------------------------------------------------------------- metrics
 def _summary(values: dict[str, np.ndarray], groups: np.ndarray, n_resamples: int,
              rng: np.random.Generator) -> dict:
-    from benchmark.metrics import cluster_bootstrap_weights
 
     n = len(groups)
     w = cluster_bootstrap_weights(groups, n_resamples, rng) if n_resamples > 0 and n else None
@@ -121,6 +121,7 @@ def report(episodes: list[dict], *, task: str, n_resamples: int) -> dict:
 # ------------------------------------------------------------------------ running
 def fingerprint(furniture: list, env_kwargs: dict) -> str:
     """sha256 of the furniture (ids and source file hashes) and the environment settings."""
+    # lazy: the environment (renderer, physics) only when an assembly task runs
     from benchmark.envs import ENV_ID
 
     spec = {
@@ -215,8 +216,8 @@ def run_one(
     -------
     record : dict
     """
+    # lazy: the environment (renderer, physics) only when an assembly task runs
     from benchmark.envs import ENV_ID, AssembleEnv, RecordEpisodes, load
-    from builder import assets as assets_mod
 
     task = get_task(task_name)
     if getattr(task, "kind", "conformity") != "assembly":

@@ -66,6 +66,7 @@ def resolve_device(device: str) -> str:
 
 def _cuda_available() -> bool:
     try:
+        # lazy: optional dependency: a missing one gets a clear message
         import torch
     except ImportError:  # torch is a dependency, but training-free runs need not fail without it
         return False

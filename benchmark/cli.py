@@ -33,6 +33,7 @@ BIAS_LIMIT = 0.6
 
 
 def _open_data(path: str | None):
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from benchmark.data import BenchmarkData, find_dataset
 
     return BenchmarkData(path if path is not None else find_dataset())
@@ -58,6 +59,7 @@ def _options(args, baselines: list[str]) -> dict[str, str]:
 
     Every name must be declared by at least one of the selected baselines.
     """
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from benchmark.registry import get_baseline
 
     opts: dict[str, str] = {}
@@ -109,7 +111,10 @@ def _split_runs(args, console) -> tuple[list, list, list, list]:
     A task runs with the selected baselines of its kind; a defaulted ``--tasks`` skips
     the assembly tasks (with a note) where no IKEA assets are found.
     """
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from benchmark.registry import BASELINES, TASKS
+
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from builder import assets as assets_mod
 
     tasks = TASKS.resolve(args.tasks)
@@ -139,10 +144,16 @@ def _split_runs(args, console) -> tuple[list, list, list, list]:
 
 
 def _cmd_evaluate(args) -> int:
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from rich.console import Console
+
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from rich.table import Table
 
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from benchmark import runner
+
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from benchmark.budget import get_budget, resolve_device
 
     console = Console(stderr=True)
@@ -203,10 +214,16 @@ def _cmd_evaluate(args) -> int:
 
 def _evaluate_assembly(args, tasks, policies, seeds, budget, device, results_dir, console,
                        options=None):
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from rich.console import Console
+
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from rich.table import Table
 
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from benchmark import assembly_tasks
+
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from benchmark.registry import get_baseline
 
     def checkpoint(policy: str):
@@ -254,9 +271,16 @@ def _evaluate_assembly(args, tasks, policies, seeds, budget, device, results_dir
 
 
 def _cmd_leaderboard(args) -> int:
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from benchmark import leaderboard
+
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from benchmark.data import BenchmarkData, find_dataset
+
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from benchmark.results import load_results
+
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from builder.errors import DatasetError
 
     records = load_results(args.results)
@@ -280,8 +304,13 @@ def _cmd_leaderboard(args) -> int:
 
 
 def _cmd_score(args) -> int:
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from benchmark import predictions, results, runner
+
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from benchmark.budget import get_budget
+
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from benchmark.registry import get_task
 
     data = _open_data(args.data)
@@ -302,12 +331,22 @@ def _cmd_score(args) -> int:
 
 
 def _cmd_bench_env(args) -> int:
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from rich.console import Console
+
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from rich.table import Table
 
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from benchmark.envbench import bench_env
+
+    # lazy: the environment (renderer, physics) only when an assembly task runs
     from benchmark.envs import load
+
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from builder import assets as assets_mod
+
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from builder import bench
 
     cpu = bench.single_core()
@@ -344,6 +383,7 @@ def _cmd_bench_env(args) -> int:
 
 
 def _cmd_list(args) -> int:
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from benchmark.registry import BASELINES, TASKS
 
     for name in TASKS.names():
@@ -359,8 +399,13 @@ def _cmd_list(args) -> int:
 
 
 def parser() -> argparse.ArgumentParser:
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from benchmark.budget import BUDGETS
+
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from benchmark.leaderboard import FORMATS
+
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from builder.cli_common import new_parser
 
     ap = new_parser("python -m benchmark", __doc__.splitlines()[0], EXAMPLES)
@@ -445,6 +490,7 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from builder.cli_common import setup_logging_from
 
     args = parser().parse_args(argv)
@@ -454,6 +500,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def _checked(args) -> int:
     if getattr(args, "name", None) is not None:
+        # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
         from benchmark.registry import NAME_RE
 
         if not NAME_RE.match(args.name):

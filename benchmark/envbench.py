@@ -55,6 +55,7 @@ def bench_env(
         ``env_steps`` and ``env_per_furniture`` (id -> the same per furniture, with
         parts and actions).
     """
+    # lazy: the environment (renderer, physics) only when an assembly task runs
     from benchmark.envs import AssembleEnv
 
     if policy not in ("random", "greedy"):

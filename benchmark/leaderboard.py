@@ -23,8 +23,10 @@ import cv2
 import numpy as np
 
 from benchmark.metrics import DIFFICULTY_TIERS, METRICS, aggregate
-from benchmark.results import task_kind
+from benchmark.registry import get_task
+from benchmark.results import atomic_write, task_kind
 from builder import camera
+from builder.errors import UnknownNameError
 
 LABELS = {"auroc": "AUROC", "average_precision": "AP", "accuracy": "Acc.",
           "balanced_accuracy": "Bal. acc.", "f1": "F1"}
@@ -363,6 +365,7 @@ def _fig_png(fig) -> bytes:
 
 def roc_figure(rs: list[dict]) -> bytes:
     """ROC curves (full list and hard tier) of each baseline's lowest seed, as PNG."""
+    # lazy: matplotlib is slow to import; only figures need it
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(9, 4))
@@ -384,6 +387,7 @@ def roc_figure(rs: list[dict]) -> bytes:
 
 def confusion_figure(rs: list[dict]) -> bytes:
     """Confusion matrices at threshold 0.5 (lowest seed of each baseline), as PNG."""
+    # lazy: matplotlib is slow to import; only figures need it
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(2.6 * len(rs), 2.8))
@@ -431,7 +435,6 @@ def _samples_html(rs: list[dict], data) -> str:
     if data.fingerprint != first["dataset"]["fingerprint"]:
         return ("<p>Sample pictures omitted: the dataset given has another fingerprint "
                 "than these results.</p>")
-    from benchmark.registry import get_task
 
     pairs = get_task(first["task"]).pairs(data, first["split"]).frame.set_index("pair_id")
     scores = {r["baseline"]: {s["pair_id"]: s["score"] for s in r["records"][0]["samples"]}
@@ -472,7 +475,10 @@ def training_figure(rec: dict) -> bytes | None:
     curves = (rec.get("training") or {}).get("curves") or {}
     if not curves:
         return None
+    # lazy: matplotlib is slow to import; only figures need it
     from matplotlib.figure import Figure
+
+    # lazy: matplotlib is slow to import; only figures need it
     from matplotlib.ticker import MaxNLocator
 
     fig = Figure(figsize=(9, 3.2))
@@ -692,7 +698,6 @@ def render(fmt: str, records: list[dict], data=None) -> str:
         return to_latex(rows)
     if fmt == "html":
         return to_html(rows, data)
-    from builder.errors import UnknownNameError
 
     raise UnknownNameError("format", fmt, FORMATS)
 
@@ -701,7 +706,6 @@ def write(fmt: str, records: list[dict], out: str | Path | None, data=None) -> s
     """Render and, with ``out``, write atomically; returns the text."""
     text = render(fmt, records, data)
     if out is not None:
-        from benchmark.results import atomic_write
 
         atomic_write(out, text)
     return text

@@ -24,6 +24,7 @@ import pandas as pd
 from sklearn import metrics as skm
 from threadpoolctl import threadpool_limits
 
+from benchmark.tasks import hard_mask
 from builder import schema
 from builder.geometry import rng_for
 
@@ -340,7 +341,6 @@ def report(
         again, ``None`` where the pairs have no such tier), ``per_source`` and
         ``curves`` (ROC points of the full list and of each tier).
     """
-    from benchmark.tasks import hard_mask
 
     s = np.asarray(scores, dtype=np.float64)
     fam = None if families is None else np.asarray(families, dtype=object)

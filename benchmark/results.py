@@ -57,7 +57,10 @@ import platform
 import re
 import subprocess
 import tempfile
+from importlib import resources
 from pathlib import Path
+
+import jsonschema
 
 from builder.errors import Assembly2DError
 
@@ -110,10 +113,12 @@ def code_version() -> str:
     except (OSError, subprocess.SubprocessError):
         pass
     try:
+        # lazy: optional dependency: a missing one gets a clear message
         from importlib.metadata import version
 
         return version("assembly2d")
     except Exception:  # noqa: BLE001 - not installed: fall back to the module's version
+        # lazy: optional dependency: a missing one gets a clear message
         from benchmark import __version__
 
         return __version__
@@ -133,6 +138,7 @@ def hardware(device: str) -> dict:
     """CPU, core count, platform, Python and the device (with the GPU name on CUDA)."""
     gpu = None
     if device == "cuda":
+        # lazy: torch is heavy; only code that builds a model imports it
         import torch
 
         gpu = torch.cuda.get_device_name(0)
@@ -170,7 +176,6 @@ def schema() -> dict:
 
 @functools.cache
 def _schema_text() -> str:
-    from importlib import resources
 
     package, name = SCHEMA_RESOURCE
     return resources.files(package).joinpath(name).read_text(encoding="utf-8")
@@ -179,8 +184,10 @@ def _schema_text() -> str:
 @functools.cache
 def _validator():
     try:
+        # lazy: optional dependency: a missing one gets a clear message
         import jsonschema
     except ImportError:  # pragma: no cover - jsonschema is a core dependency
+        # lazy: optional dependency: a missing one gets a clear message
         from builder.errors import MissingDependencyError
 
         raise MissingDependencyError("jsonschema", "dev") from None
@@ -201,7 +208,6 @@ def validate(record: dict, where: str) -> None:
     Raises :class:`ResultsError` with one line: ``<where>: <JSON path>: <what is wrong>``
     (the most relevant error, :func:`jsonschema.exceptions.best_match`).
     """
-    import jsonschema
 
     if not isinstance(record, dict):
         raise ResultsError(f"{where}: $: not a JSON object")

@@ -54,9 +54,16 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
+from scipy.spatial import cKDTree
 
+from benchmark.data import PairSet
+from benchmark.interfaces import Baseline
+from benchmark.registry import get_baseline
 from builder import geometry, sample
+from builder.camera import view_azimuths
 from builder.errors import ConfigError, UnknownNameError
+from builder.pointcloud import sample_state
 
 #: Potentials kept per provider (states are small keys; clouds are not kept).
 CACHE_STATES = 200_000
@@ -149,7 +156,6 @@ class Oracle3D(RewardProvider):
         part_aware: bool = True,
     ):
         super().__init__(furniture, goal=goal, bonus=bonus)
-        from scipy.spatial import cKDTree
 
         if n_points < 16 or not tau > 0 or not icp_radius >= 0:
             raise ConfigError(
@@ -182,6 +188,7 @@ class Oracle3D(RewardProvider):
                 self.trees[g] = cKDTree(target[labels == g])
         else:
             self.trees[-1] = cKDTree(target)
+        # lazy: open3d is heavy; only this step needs it
         import open3d as o3d
 
         self._o3d = o3d
@@ -263,7 +270,6 @@ class _EnvData:
     the clouds of the states asked about, enough for a baseline's ``predict``."""
 
     def __init__(self, furniture_id: str, drawing: np.ndarray, split: str):
-        from builder.camera import view_azimuths
 
         self.root = Path(f"<assembly env {furniture_id}>")
         self.info = {"name": "assembly2d-env", "version": "0", "fingerprint": furniture_id}
@@ -336,8 +342,6 @@ class Learned2D(RewardProvider):
         device: str = "cpu",
     ):
         super().__init__(furniture, goal=goal, bonus=bonus)
-        from benchmark.interfaces import Baseline
-        from benchmark.registry import get_baseline
 
         if goal is None:
             raise ConfigError("learned2d needs the goal drawing")
@@ -369,9 +373,7 @@ class Learned2D(RewardProvider):
 
     def _pairs(self, state_ids: list[str]):
         """A pair set of the goal drawing with each state's cloud, in the given order."""
-        import pandas as pd
 
-        from benchmark.data import PairSet
 
         f, n = self.furniture, len(state_ids)
         frame = pd.DataFrame({
@@ -383,7 +385,6 @@ class Learned2D(RewardProvider):
         return PairSet(self.data, frame, task="assembly", split=self.split)
 
     def _score(self, states):
-        from builder.pointcloud import sample_state
 
         f = self.furniture
         ids = [s.id for s in states]

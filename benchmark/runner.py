@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmark import metrics, predictions, results
+from benchmark import ablation, metrics, predictions, results
 from benchmark.budget import Budget
 from benchmark.data import BenchmarkData, PairSet
 from benchmark.registry import get_baseline, get_task
@@ -139,7 +139,6 @@ def with_shuffled_drawing_ablation(record: dict, model, test: PairSet, budget: B
 
     See :mod:`benchmark.ablation`. Its time is ``timings.ablation_s`` (not in ``total_s``).
     """
-    from benchmark import ablation
 
     t0 = time.perf_counter()
     shuffled = ablation.shuffled_drawings(test)

@@ -15,12 +15,16 @@ from __future__ import annotations
 import json
 import os
 import re
+import sys
 import urllib.error
 import urllib.request
 from importlib import resources
 from pathlib import Path
 
-from builder.errors import AssetError
+from rich.console import Console
+from rich.progress import track
+
+from builder.errors import AssetError, UnknownNameError
 from builder.store import atomic_path, sha256_file
 
 ENV_VAR = "ASSEMBLY2D_ASSETS"
@@ -96,7 +100,6 @@ def resolve(
         return cached
     if not required:
         return cached if _cached(cached, None) else None
-    import sys
 
     url = download_url()
     want = None if furniture is None else set(furniture)
@@ -138,7 +141,6 @@ def check_id(furniture_id: str) -> str:
 
 def xml_path(furniture_id: str, assets: str | Path | None = None) -> Path:
     """``<assets>/<furniture_id>.xml``; the id is checked and the file must lie in the folder."""
-    from builder.errors import UnknownNameError
 
     check_id(furniture_id)
     explicit = assets or os.environ.get(ENV_VAR)
@@ -175,8 +177,6 @@ def fetch(
             k: v for k, v in files.items() if k.split("/")[0].removesuffix(".xml") in furniture
         }
     dest.mkdir(parents=True, exist_ok=True)
-    from rich.console import Console
-    from rich.progress import track
 
     items = sorted(files.items())
     bar = track(

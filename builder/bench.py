@@ -8,7 +8,9 @@ one-time setup reported separately.
 
 from __future__ import annotations
 
+import json
 import os
+import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -63,7 +65,10 @@ def bench_render(
         feature edges + Embree BVH), ``render_views``, ``render_size`` and
         ``render_per_furniture`` (id -> median, p90, setup ms, faces).
     """
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from builder.camera import Camera
+
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from builder.render import LineRenderer
 
     cams = [Camera(360.0 * k / views, size=size) for k in range(views)]
@@ -109,7 +114,10 @@ def bench_enumerate(furniture: Sequence, progress: Callable[[str], None] | None 
     Returns ``enumerate_s_median``, ``enumerate_s_max``, ``enumerate_slowest`` and
     ``enumerate_per_furniture`` (id -> seconds, states found, states kept).
     """
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from builder import versions
+
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from builder.states import enumerate_states
 
     cfg = versions.resolve(1).enumeration
@@ -136,8 +144,13 @@ def bench_enumerate(furniture: Sequence, progress: Callable[[str], None] | None 
 
 def bench_points(furniture: Sequence, progress: Callable[[str], None] | None = None) -> dict:
     """Point-cloud sampling throughput (2048 points with normals per state)."""
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from builder import pointcloud
+
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from builder.geometry import rng_for
+
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from builder.states import correct_state
 
     times = []
@@ -169,10 +182,16 @@ def bench_build(
     Peak memory is the largest resident set of the build and its workers
     (``RUSAGE_CHILDREN``); the dataset goes to a temporary folder, removed after.
     """
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     import resource
+
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     import shutil
+
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     import subprocess
-    import sys
+
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     import tempfile
 
     out = Path(tempfile.mkdtemp(prefix="assembly2d-bench-"))
@@ -218,10 +237,13 @@ def bench_build(
 
 def _scaling_child(n_parts: int) -> None:
     """In a fresh process: enumerate one pegboard, print one JSON line of figures."""
-    import json
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     import resource
 
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from builder import proximity, synthetic, versions
+
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from builder.states import enumerate_states
 
     del proximity  # imported (open3d) before the baseline, so growth is the search's own
@@ -259,9 +281,8 @@ def bench_scaling(
     Returns ``scaling_per_parts`` (parts -> seconds, peak_rss_mb, growth_mb,
     options, found, kept, exhaustive, bounded_by).
     """
-    import json
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     import subprocess
-    import sys
 
     root = str(Path(__file__).resolve().parent.parent)
     env = {**os.environ, "OMP_NUM_THREADS": "1",

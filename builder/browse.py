@@ -26,16 +26,24 @@ on the number of workers (same dataset, same bytes).
 from __future__ import annotations
 
 import base64
+import concurrent.futures as cf
 import json
+import multiprocessing as mp
 import os
 import shutil
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
 
+import cv2
 import numpy as np
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
 
+from builder import geometry, render, usd
+from builder.camera import Camera
 from builder.errors import ConfigError, DatasetError, MissingDependencyError
 from builder.reader import DatasetReader
+from builder.sequence import decode_pointcloud
 from builder.store import atomic_path, atomic_write_bytes, atomic_write_text
 
 #: File in SITE marking it as a browser site, so a rerun may write into it.
@@ -147,9 +155,9 @@ def assembly_order(root: Path, furniture_id: str, clouds: bool = False) -> list[
     path = root / "mcap" / f"{furniture_id}.mcap"
     if not path.is_file():
         return []
+    # lazy: only MCAP output needs it
     from mcap.reader import make_reader
 
-    from builder.sequence import decode_pointcloud
 
     steps, points = [], {}
     topics = ["/assembly/step", "/assembly/pointcloud"] if clouds else ["/assembly/step"]
@@ -181,9 +189,9 @@ class UsdScenes:
     """
 
     def __init__(self, root: Path, furniture_id: str):
+        # lazy: usd-core is heavy; only USD output needs it
         from pxr import Sdf
 
-        from builder import usd
 
         self.furniture_id = furniture_id
         folder = root / "usd" / furniture_id
@@ -197,13 +205,11 @@ class UsdScenes:
 
     def poses(self, usd_prim: str) -> dict[int, np.ndarray]:
         """Part index -> ``(4, 4) float64`` pose (assembled frame) of the state at ``usd_prim``."""
-        from builder import usd
 
         return usd.read_state_poses(self._states, usd_prim)
 
     def meshes(self, poses: dict[int, np.ndarray]) -> list[tuple[np.ndarray, np.ndarray]]:
         """The posed part meshes in the normalized frame, as :class:`LineRenderer` takes them."""
-        from builder import geometry
 
         return [
             (
@@ -249,8 +255,6 @@ def build_furniture_assets(
     dict with ``furniture_id``, ``drawn`` (state ids drawn), ``azimuth`` (of the
     thumbnails) and ``view`` (file name of the drawing with the most ink).
     """
-    from builder import render
-    from builder.camera import Camera
 
     root_p, out = Path(root), Path(site) / "f" / furniture_id
     for v in views:
@@ -289,7 +293,6 @@ def build_furniture_assets(
 
 def _most_ink(paths: list[Path]) -> str | None:
     """The name of the drawing with the most ink (the index thumbnail); None without any."""
-    import cv2
 
     best, most = None, -1
     for p in paths:
@@ -315,6 +318,7 @@ def check_site_dir(site: Path, data_root: Path) -> None:
 
 def _env():
     try:
+        # lazy: optional dependency: a missing one gets a clear message
         import jinja2
     except ImportError as exc:  # pragma: no cover - jinja2 is a core dependency
         raise MissingDependencyError("jinja2", "browse") from exc
@@ -328,7 +332,6 @@ def _env():
 
 
 def _copy_static(site: Path) -> None:
-    from importlib import resources
 
     static = resources.files("builder") / "browse_site" / "static"
     for entry in sorted(static.iterdir(), key=lambda e: e.name):
@@ -479,7 +482,6 @@ def write_site(
 
 def _expected_files(site: Path, pages: list[tuple], results: dict[str, dict]) -> set[Path]:
     """Every file this run wrote (pages, static files, images, clouds)."""
-    from importlib import resources
 
     static = resources.files("builder") / "browse_site" / "static"
     files = {site / SITE_MARKER, site / "index.html"}
@@ -514,7 +516,6 @@ def _run(plans: list[tuple], workers: int | None, progress: bool) -> dict[str, d
     -------
     results : dict furniture id -> the unit's result
     """
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
 
     workers = max(1, min(workers or os.cpu_count() or 1, len(plans) or 1))
     results = {}
@@ -531,8 +532,6 @@ def _run(plans: list[tuple], workers: int | None, progress: bool) -> dict[str, d
                 results[p[2]] = build_furniture_assets(*p)
                 bar.advance(task)
             return results
-        import concurrent.futures as cf
-        import multiprocessing as mp
 
         # spawn, as the build does: no forked Embree state
         with cf.ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:

@@ -21,6 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from builder.errors import ConfigError
+
 ELEVATION_DEG = math.degrees(math.atan2(1.5, 2.0 * math.sqrt(2.0)))
 DISTANCE = math.sqrt(2.0**2 + 2.0**2 + 1.5**2)
 #: Radius of the sphere bounding any furniture whose longest side is 0.5 m.
@@ -52,7 +54,6 @@ class Camera:
         # a NaN angle draws a blank picture without complaint: refuse it here, for every caller
         for name in ("azimuth", "elevation", "distance", "margin"):
             if not math.isfinite(getattr(self, name)):
-                from builder.errors import ConfigError
 
                 raise ConfigError(f"camera {name} must be finite, got {getattr(self, name)!r}")
 

@@ -40,6 +40,7 @@ def _add_assets(p: argparse.ArgumentParser) -> None:
 
 # ----------------------------------------------------------------------- commands
 def _cmd_assets(args) -> int:
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from builder import assets
 
     if args.action == "fetch":
@@ -53,6 +54,7 @@ def _cmd_assets(args) -> int:
 
 
 def _cmd_inspect(args) -> int:
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from builder import describe
 
     f = load_furniture(args.furniture, args.assets)
@@ -66,6 +68,7 @@ def _cmd_inspect(args) -> int:
 
 # ---------------------------------------------------------- procedural furniture
 def _cmd_procedural(args) -> int:
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from builder import procedural
 
     classes = procedural.CLASSES if args.cls == "all" else (args.cls,)
@@ -91,6 +94,7 @@ def _cmd_procedural(args) -> int:
             spec = r["source"].removeprefix("procedural:").split("index=")[0].rstrip("?&")
             print(f"{r['id']}  {r['parts']:2d} parts  {w:.2f}x{d:.2f}x{h:.2f} m  {spec}")
     if args.sheet:
+        # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
         from builder import sheets
 
         n_sheet = min(args.n, 48)
@@ -102,8 +106,13 @@ def _cmd_procedural(args) -> int:
 # ------------------------------------------------------- views: render, sheet, bench
 def _find_state(furniture, state_id: str):
     """The enumerated state of a furniture with id ``state_id``."""
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from builder import versions
+
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from builder.errors import UnknownNameError
+
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from builder.states import enumerate_states
 
     states = enumerate_states(furniture, versions.resolve(1).enumeration).states
@@ -114,6 +123,7 @@ def _find_state(furniture, state_id: str):
 
 
 def _cmd_render(args) -> int:
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from builder import render
 
     render.check_size(args.size)
@@ -127,11 +137,14 @@ def _cmd_render(args) -> int:
 
 
 def _cmd_sheet(args) -> int:
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     import numpy as np
 
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from builder import render
 
     render.check_size(args.size)
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from builder import sheets
 
     cliargs.writable_file(args.out)
@@ -142,6 +155,7 @@ def _cmd_sheet(args) -> int:
         print(args.out)
         return 0
     if not args.furniture:
+        # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
         from builder.errors import ConfigError
 
         raise ConfigError("sheet needs a FURNITURE_ID or --class CLASS")
@@ -153,10 +167,16 @@ def _cmd_sheet(args) -> int:
 
 
 def _cmd_bench(args) -> int:
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from rich.console import Console
+
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from rich.progress import track
+
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from rich.table import Table
 
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from builder import bench
 
     cpu = bench.single_core()
@@ -165,6 +185,7 @@ def _cmd_bench(args) -> int:
     stages = [s.strip() for s in args.stages.split(",") if s.strip()]
     unknown = [s for s in stages if s not in bench.STAGES]
     if unknown:
+        # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
         from builder.errors import UnknownNameError
 
         raise UnknownNameError("bench stage", unknown[0], bench.STAGES)
@@ -237,6 +258,7 @@ def _cmd_bench(args) -> int:
 
 
 def _print_render_table(console, figures, args) -> None:
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from rich.table import Table
 
     table = Table(
@@ -340,15 +362,18 @@ def _add_view_commands(sub) -> None:
 
 
 def _cmd_build(args) -> int:
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from builder import pipeline, versions
 
     cfg = versions.resolve(args.version, args.profile)
     if args.furniture or args.limit:
+        # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
         import dataclasses
 
         known = {f.id: f for f in cfg.furniture}
         chosen = list(cfg.furniture)
         if args.furniture:
+            # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
             from builder.errors import UnknownNameError
 
             for fid in args.furniture:
@@ -384,6 +409,7 @@ def _cmd_build(args) -> int:
 
 
 def _cmd_verify(args) -> int:
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from builder import pipeline
 
     problems = pipeline.verify(args.data)
@@ -397,6 +423,7 @@ def _cmd_verify(args) -> int:
 
 
 def _cmd_export_usd(args) -> int:
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from builder import usd
 
     fid = args.state.rsplit("-", 2)[0]
@@ -409,6 +436,7 @@ def _cmd_export_usd(args) -> int:
 
 
 def _cmd_export_hf(args) -> int:
+    # lazy: optional extra 'hf'
     from builder import hf
 
     out = hf.export(args.data, args.out, progress=not args.quiet)
@@ -417,6 +445,7 @@ def _cmd_export_hf(args) -> int:
 
 
 def _cmd_browse(args) -> int:
+    # lazy: only the browse command needs it
     from builder import browse
 
     site = browse.write_site(
@@ -487,6 +516,7 @@ def _add_dataset_commands(sub) -> None:
 
 
 def parser() -> argparse.ArgumentParser:
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from builder.cli_common import new_parser
 
     ap = new_parser("python -m builder", __doc__.splitlines()[0], EXAMPLES)
@@ -527,11 +557,13 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from builder.cli_common import setup_logging_from
 
     args = parser().parse_args(argv)
     setup_logging_from(args)
     if getattr(args, "url", "") is None:
+        # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
         from builder.assets import download_url
 
         args.url = download_url()

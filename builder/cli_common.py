@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import logging
 import sys
+from importlib.metadata import PackageNotFoundError, version
 
 from builder.cliargs import OneLineParser
 
@@ -21,11 +22,11 @@ _LEVELS = {-2: logging.ERROR, -1: logging.WARNING, 0: logging.INFO, 1: logging.D
 
 def package_version() -> str:
     """The installed distribution's version, else the source tree's ``__version__``."""
-    from importlib.metadata import PackageNotFoundError, version
 
     try:
         return version("assembly2d")
     except PackageNotFoundError:  # run from a checkout that is not installed
+        # lazy: optional dependency: a missing one gets a clear message
         from builder import __version__
 
         return __version__

@@ -20,7 +20,8 @@ from pathlib import Path
 
 import pyarrow as pa
 
-from builder import schema
+from builder import card, schema
+from builder.card import datasheet_fields
 from builder.errors import DatasetError
 from builder.store import atomic_write_text
 
@@ -253,10 +254,8 @@ def croissant_json(
     }
     out["citeAs"] = dataset_info.get("citation") or _citation(dataset_info)
     if card_text is None:
-        from builder import card
 
         card_text = card.render(dict(dataset_info))
-    from builder.card import datasheet_fields
 
     for key, text in sorted(datasheet_fields(card_text).items()):
         out[f"rai:{key}"] = text

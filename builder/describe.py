@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from rich.console import Console
+from rich.table import Table
+
 from builder.states import EnumerationConfig, enumerate_states
 
 
@@ -33,8 +36,6 @@ def report(f, config: EnumerationConfig | None = None) -> dict:
 
 
 def print_report(r: dict) -> None:
-    from rich.console import Console
-    from rich.table import Table
 
     con = Console()
     con.print(

@@ -30,8 +30,9 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from scipy.spatial import ConvexHull, QhullError, cKDTree
 
-from builder import camera
+from builder import camera, render
 
 #: Grey level below which a pixel is ink (the drawings are antialiased).
 INK = 200
@@ -130,7 +131,6 @@ def chamfer(points: np.ndarray, reference: np.ndarray) -> float:
     points, reference : (n, 3) float
         Clouds; the first :data:`CHAMFER_POINTS` of each are used.
     """
-    from scipy.spatial import cKDTree
 
     p = np.asarray(points, dtype=np.float64)[:CHAMFER_POINTS]
     q = np.asarray(reference, dtype=np.float64)[:CHAMFER_POINTS]
@@ -164,7 +164,6 @@ class StateDrawer:
     """
 
     def __init__(self, furniture, size: int = camera.SIZE):
-        from builder import render
 
         self.f = furniture
         self.size = int(size)
@@ -208,7 +207,6 @@ class StateDrawer:
         if not hasattr(self, "_hulls"):
             self._hulls = {}
         if i not in self._hulls:
-            from scipy.spatial import ConvexHull, QhullError
 
             v = np.asarray(self.f.parts[i].vertices, dtype=np.float64)
             try:

@@ -8,6 +8,7 @@ without a traceback. Anything else is a bug.
 from __future__ import annotations
 
 import difflib
+import sys
 from collections.abc import Iterable
 
 
@@ -77,7 +78,6 @@ class UnknownNameError(Assembly2DError, KeyError):
 
 def run_cli(func, args) -> int:
     """Run a CLI command: expected errors print one line and return their exit code."""
-    import sys
 
     try:
         return func(args)

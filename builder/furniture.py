@@ -16,6 +16,7 @@ import numpy as np
 
 from builder import geometry, sample
 from builder.errors import FurnitureError
+from builder.proximity import SurfaceQuery
 
 CONNECTOR = "connector"
 LANDMARK = "landmark"
@@ -136,6 +137,7 @@ class Part:
         return pts
 
     def trimesh(self):
+        # lazy: trimesh is slow to import; only mesh work needs it
         import trimesh
 
         return trimesh.Trimesh(self.vertices, self.faces, process=False)
@@ -351,7 +353,6 @@ def align_parts(a: Part, b: Part) -> tuple[np.ndarray | None, tuple[float, float
     deviation : (float, float)
         95th percentile and max distance of the surfaces after alignment, metres.
     """
-    from builder.proximity import SurfaceQuery
 
     inf = (float("inf"), float("inf"))
     if abs(a.area - b.area) > 0.05 * max(a.area, b.area):

@@ -25,11 +25,15 @@ import shutil
 import tempfile
 from pathlib import Path
 
+import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
+from rich.console import Console
+from rich.progress import Progress
 
-from builder import schema
+from builder import card, schema
 from builder.errors import ConfigError, DatasetError, MissingDependencyError
+from builder.reader import DatasetReader
 
 ROWS_PER_SHARD = 4096
 ROW_GROUP = 256
@@ -39,6 +43,7 @@ LABEL_NAMES = ("nonconforming", "conforming")  # label 0 / 1
 def features():
     """The ``datasets.Features`` of an exported row."""
     try:
+        # lazy: optional dependency: a missing one gets a clear message
         import datasets
     except ImportError:
         raise MissingDependencyError("datasets", "hf") from None
@@ -69,7 +74,6 @@ def _check_out(out: Path) -> None:
 
 
 def _card(info: dict, splits: dict[str, list[str]], counts: dict[str, int]) -> str:
-    from builder import card
 
     front = {
         "license": info.get("license", "mit"),
@@ -111,7 +115,6 @@ def _card(info: dict, splits: dict[str, list[str]], counts: dict[str, int]) -> s
 
 def _cloud_array(arrays) -> pa.Array:
     """``(b, 2048, 3)`` float32 as the fixed-size list column of :func:`features`."""
-    import numpy as np
 
     flat = pa.array(np.ascontiguousarray(np.stack(arrays), dtype=np.float32).ravel())
     return pa.FixedSizeListArray.from_arrays(
@@ -158,10 +161,7 @@ def export(data: str | os.PathLike, out: str | os.PathLike, progress: bool = Tru
     ConfigError
         ``out`` exists and is not empty.
     """
-    from rich.console import Console
-    from rich.progress import Progress
 
-    from builder.reader import DatasetReader
 
     data, out = Path(data), Path(out)
     info_path = data / "dataset_info.json"

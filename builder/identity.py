@@ -24,6 +24,7 @@ import re
 from dataclasses import dataclass
 
 import builder
+from builder import assets, procedural
 
 _GENERATOR = re.compile(r"procedural generator v(\d+)")
 
@@ -57,7 +58,6 @@ class Identity:
     @classmethod
     def of(cls, cfg) -> Identity:
         """The identity of a build of ``cfg`` (a :class:`builder.versions.VersionConfig`)."""
-        from builder import assets
 
         ikea = {f.id for f in cfg.furniture if f.source == "ikea"}
         sources: dict[str, dict[str, str]] = {fid: {} for fid in sorted(ikea)}
@@ -68,7 +68,6 @@ class Identity:
                     sources[fid][rel] = digest
         generator = None
         if any(f.source == "procedural" for f in cfg.furniture):
-            from builder import procedural
 
             generator = int(procedural.GENERATOR_VERSION)
         return cls(_canonical(cfg.to_dict()), builder.__version__, sources, generator)

@@ -23,6 +23,7 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from builder import geometry
 from builder.errors import FurnitureError
@@ -65,11 +66,9 @@ def _local_pose(el: ET.Element, fid: str, path: Path, degrees: bool) -> np.ndarr
             raise FurnitureError(fid, path, f"{el.tag} {el.get('name')!r} has a zero quaternion")
         p[:3, :3] = geometry.quat_to_matrix(quat)
     elif euler is not None:
-        from scipy.spatial.transform import Rotation
 
         p[:3, :3] = Rotation.from_euler("xyz", euler, degrees=degrees).as_matrix()
     elif axisangle is not None:
-        from scipy.spatial.transform import Rotation
 
         axis, ang = axisangle[:3], axisangle[3]
         ang = np.deg2rad(ang) if degrees else ang
@@ -78,6 +77,7 @@ def _local_pose(el: ET.Element, fid: str, path: Path, degrees: bool) -> np.ndarr
 
 
 def _load_stl(path: Path, fid: str) -> tuple[np.ndarray, np.ndarray]:
+    # lazy: trimesh is slow to import; only mesh work needs it
     import trimesh
 
     if not path.is_file():
@@ -126,6 +126,7 @@ def primitive_mesh(g: ET.Element, fid: str, path: Path, degrees: bool):
     vertices : (n, 3) float64
     faces : (m, 3) int64
     """
+    # lazy: trimesh is slow to import; only mesh work needs it
     import trimesh
 
     kind = g.get("type") or "sphere"

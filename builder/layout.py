@@ -17,6 +17,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+import pyarrow.parquet as pq
+
 from builder import schema
 
 #: Files the final single-process step writes (the units write the rest).
@@ -59,7 +61,6 @@ def remove_strays(root: Path, keep: set[str], skip: str) -> list[str]:
 
 
 def _rows(path: Path) -> int | str:
-    import pyarrow.parquet as pq
 
     try:
         return pq.read_metadata(path).num_rows

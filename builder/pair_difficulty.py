@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from builder import camera, difficulty, schema
+from builder import camera, difficulty, pairs, schema
 from builder.geometry import rng_for
 
 
@@ -39,7 +39,6 @@ class UnitTiers:
     """
 
     def __init__(self, cfg, spec, furniture, enumeration, views, images):
-        from builder import pairs
 
         self.cfg, self.spec, self.f, self.e = cfg, spec, furniture, enumeration
         self.views, self.images = views, images

@@ -11,9 +11,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import cv2
 import numpy as np
 
-from builder import schema
+from builder import difficulty, schema
 from builder.errors import DatasetError
 from builder.geometry import rng_for
 from builder.versions import FurnitureSpec, VersionConfig
@@ -66,9 +67,7 @@ class _ViewDrawings:
         self._memo: dict[str, object] = {}
 
     def get(self, path: str):
-        import cv2
 
-        from builder import difficulty
 
         if path not in self._memo:
             img = cv2.imread(str(self.root / path), cv2.IMREAD_GRAYSCALE)
@@ -202,7 +201,6 @@ def make_pairs(cfg: VersionConfig, records: list[dict], root: Path | None = None
 def _other_difficulty(drawings, other: dict, view_at: dict, view: dict, ref_cloud) -> list | None:
     """``[outline_iou, line_f1, chamfer]`` of another furniture's complete state at
     ``view``'s azimuth (its own view there), or ``None`` if it has no view there."""
-    from builder import difficulty
 
     if drawings is None:
         return None

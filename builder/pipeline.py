@@ -20,8 +20,10 @@ bottom; the folder concepts live in identity, lock, layout and workers.)
 
 from __future__ import annotations
 
+import concurrent.futures as cf
 import hashlib
 import json
+import multiprocessing as mp
 import os
 import shutil
 import sys
@@ -32,16 +34,34 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
 
 import builder
-from builder import layout, schema
+from builder import assets as assets_mod
+from builder import (
+    camera,
+    card,
+    croissant,
+    layout,
+    lock,
+    pointcloud,
+    procedural,
+    render,
+    schema,
+    sequence,
+    usd,
+)
+from builder.assets import UPSTREAM_COMMIT
 from builder.errors import Assembly2DError, ConfigError, DatasetError
 from builder.geometry import rng_for
 from builder.identity import Identity
 from builder.loading import load_furniture
+from builder.pair_difficulty import UnitTiers
 from builder.pairs import make_pairs
+from builder.states import assembly_order, enumerate_states
 from builder.store import TMP_PREFIX, atomic_write_bytes, atomic_write_text, sha256_file
 from builder.versions import FurnitureSpec, VersionConfig
+from builder.workers import die_with_parent
 
 BUILD_DIR = ".build"
 IKEA_SOURCE = {
@@ -82,8 +102,6 @@ def cloud_stats(points: np.ndarray) -> tuple[float, float]:
 # -------------------------------------------------------------------------- unit
 def run_unit(spec: FurnitureSpec, shard: str, cfg: VersionConfig, root: str, assets) -> dict:
     """Build every file of one furniture and return its completion record."""
-    from builder import camera, pointcloud, render, sequence, usd
-    from builder.states import assembly_order, enumerate_states
 
     root = Path(root)
     clock = [time.perf_counter()]
@@ -119,7 +137,6 @@ def run_unit(spec: FurnitureSpec, shard: str, cfg: VersionConfig, root: str, ass
     tiering = None
     all_states = list(e.states)
     if cfg.tiers is not None:
-        from builder.pair_difficulty import UnitTiers
 
         tiering = UnitTiers(cfg, spec, f, e, views, images)
         all_states += tiering.mine()
@@ -267,17 +284,14 @@ def build(
     """Build ``cfg`` under ``out/assembly2d/<version>/`` and return that folder."""
     out = Path(out)
     check_out_dir(out)
-    from builder import card
 
     card.load_template()  # a missing template fails now, not after the whole build
     if any(s.source == "ikea" for s in cfg.furniture):
-        from builder import assets as assets_mod
 
         ikea_ids = [s.id for s in cfg.furniture if s.source == "ikea"]
         # fetched here, once, when nothing local has them: workers then read a folder
         assets = str(assets_mod.resolve(assets, furniture=ikea_ids))
     root = dataset_root(out, cfg)
-    from builder import lock
 
     with lock.hold(root):
         return _build_locked(cfg, root, assets, workers, executor, address, keep_going, progress)
@@ -301,7 +315,6 @@ def _claimed_by_other(root: Path, ident: Identity) -> list[str]:
 
 
 def _build_locked(cfg, root, assets, workers, executor, address, keep_going, progress) -> Path:
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
 
     ident = Identity.of(cfg)
     other = _claimed_by_other(root, ident)
@@ -383,10 +396,7 @@ def _execute(args: list[tuple], executor: str, workers: int, address: str | None
             for a in args:
                 yield _unit_or_error(*a)
             return
-        import concurrent.futures as cf
-        import multiprocessing as mp
 
-        from builder.workers import die_with_parent
 
         # spawn: no forked Embree/open3d state; workers die with this process (SIGKILL included)
         with cf.ProcessPoolExecutor(
@@ -404,8 +414,10 @@ def _execute(args: list[tuple], executor: str, workers: int, address: str | None
 
 def _execute_ray(args: list[tuple], workers: int, address: str | None) -> Iterable[dict]:
     try:
+        # lazy: optional dependency: a missing one gets a clear message
         import ray
     except ImportError:
+        # lazy: optional dependency: a missing one gets a clear message
         from builder.errors import MissingDependencyError
 
         raise MissingDependencyError("ray", "distributed") from None
@@ -445,7 +457,6 @@ def _write_table(root: Path, name: str, rows: list[dict]) -> None:
 
 def finalize(cfg: VersionConfig, root: Path, records: list[dict]) -> dict:
     """Tables, pairs, dataset_info.json, card, croissant.json and MANIFEST."""
-    from builder import card, croissant
 
     ok = [r for r in records if "error" not in r]
     failures = [
@@ -576,13 +587,11 @@ def finalize(cfg: VersionConfig, root: Path, records: list[dict]) -> dict:
 
 
 def _sources(records: list[dict]) -> list[dict]:
-    from builder.assets import UPSTREAM_COMMIT
 
     out = []
     if any(r["source_kind"] == "ikea" for r in records):
         out.append(IKEA_SOURCE | {"commit": UPSTREAM_COMMIT})
     if any(r["source_kind"] == "procedural" for r in records):
-        from builder import procedural
 
         out.append(
             {

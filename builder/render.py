@@ -33,10 +33,14 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from embreex import mesh_construction, rtcore_scene
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 
 from builder import geometry
 from builder.camera import SIZE, Camera
 from builder.errors import ConfigError, FurnitureError
+from builder.store import atomic_write_bytes
 
 # edge kinds
 _SMOOTH, _CREASE, _BOUNDARY, _NONMANIFOLD = 0, 1, 2, 3
@@ -92,6 +96,7 @@ class LineStyle:
 
 def _clean_mesh(vertices: np.ndarray, faces: np.ndarray, name: str, index: int):
     """A trimesh of one part with merged vertices and without zero-area or repeated faces."""
+    # lazy: trimesh is slow to import; only mesh work needs it
     import trimesh
 
     v = np.asarray(vertices, dtype=np.float64)
@@ -378,8 +383,6 @@ class LineRenderer:
     def _components(edges: np.ndarray) -> tuple | None:
         """Connected sets of feature edges: ``(nodes sorted by set, set starts, set of
         each edge)``, for :meth:`_component_sizes`."""
-        from scipy.sparse import coo_matrix
-        from scipy.sparse.csgraph import connected_components
 
         if len(edges) == 0:
             return None
@@ -404,7 +407,6 @@ class LineRenderer:
 
     @staticmethod
     def _embree(triangles: np.ndarray):
-        from embreex import mesh_construction, rtcore_scene
 
         scene = rtcore_scene.EmbreeScene(robust=True)
         mesh_construction.TriangleMesh(scene, np.ascontiguousarray(triangles, dtype=np.float32))
@@ -678,7 +680,6 @@ def encode_png(image: np.ndarray) -> bytes:
 
 def write_png(path, image: np.ndarray) -> None:
     """Write :func:`encode_png` bytes atomically, with a plain ``open()``'s mode (0666 - umask)."""
-    from builder.store import atomic_write_bytes
 
     atomic_write_bytes(path, encode_png(image))
 

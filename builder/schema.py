@@ -30,6 +30,9 @@ import os
 from pathlib import Path
 
 import pyarrow as pa
+import pyarrow.parquet as pq
+
+from builder.errors import DatasetError, UnknownNameError
 
 NAME = "assembly2d"
 #: Where the dataset is published (Croissant's ``url``; the Hugging Face Hub repository
@@ -142,7 +145,6 @@ def split_name(name: str) -> str:
     """
     name = SPLIT_ALIASES.get(name, name)
     if name not in SPLITS:
-        from builder.errors import UnknownNameError
 
         raise UnknownNameError("split", name, SPLITS)
     return name
@@ -183,9 +185,7 @@ def read_table(root: str | os.PathLike, name: str) -> pa.Table:
     DatasetError
         The table is missing or unreadable.
     """
-    import pyarrow.parquet as pq
 
-    from builder.errors import DatasetError
 
     paths = table_paths(root, name)
     if not paths:

@@ -246,6 +246,7 @@ class EpisodeWriter:
         self._writer = None
 
     def __enter__(self) -> EpisodeWriter:
+        # lazy: only MCAP output needs it
         from mcap.writer import CompressionType, Writer
 
         tmp = self._stack.enter_context(atomic_path(self.path))

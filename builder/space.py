@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from builder import geometry
+from builder.proximity import SurfaceQuery
 
 if TYPE_CHECKING:
     from builder.states import EnumerationConfig
@@ -44,7 +45,6 @@ class AssemblySpace:
     """Placements, attach options and physical checks for one furniture (cached)."""
 
     def __init__(self, f, cfg: EnumerationConfig):
-        from builder.proximity import SurfaceQuery
 
         self.f, self.cfg = f, cfg
         self.size = f.extent

@@ -9,6 +9,7 @@ left as it was.
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import os
 import tempfile
 from collections.abc import Iterator
@@ -72,7 +73,6 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
 
 def sha256_file(path: str | os.PathLike) -> str:
     """Hex sha256 of a file, read in 1 MiB chunks."""
-    import hashlib
 
     h = hashlib.sha256()
     with open(path, "rb") as fh:

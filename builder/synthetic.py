@@ -42,6 +42,7 @@ def pegboard(n_parts: int) -> Furniture:
     n_parts : int
         At least 2.
     """
+    # lazy: trimesh is slow to import; only mesh work needs it
     import trimesh
 
     if n_parts < 2:

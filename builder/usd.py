@@ -44,6 +44,7 @@ from builder.store import atomic_path
 
 def _pxr():
     try:
+        # lazy: optional dependency: a missing one gets a clear message
         from pxr import Gf, Sdf, Vt
     except ImportError as exc:  # pragma: no cover - usd-core is a core dependency
         raise MissingDependencyError("usd-core", "usd") from exc
@@ -168,6 +169,7 @@ def _set_models(layer, kinds: dict[str, str], asset: dict) -> None:
 
     A stage on the (still small) anonymous layer; authoring goes to that layer.
     """
+    # lazy: usd-core is heavy; only USD output needs it
     from pxr import Usd
 
     stage = Usd.Stage.Open(layer)
@@ -364,6 +366,7 @@ def open_state(path: str | os.PathLike, state_id: str):
     the file is not modified and no other state is composed. The state's parts
     are ``/<furniture>/part_XX``; its labels are the root's ``assembly2d:`` attributes.
     """
+    # lazy: usd-core is heavy; only USD output needs it
     from pxr import Usd
 
     _, Sdf, _ = _pxr()
@@ -423,6 +426,7 @@ def model_problems(stage) -> list[str]:
     the ComplianceChecker (usd-core 25.x): a kind must be registered and a prim
     with a model kind must be a model (its parents are groups up to the root).
     """
+    # lazy: usd-core is heavy; only USD output needs it
     from pxr import Kind, Usd
 
     problems = []
@@ -444,6 +448,7 @@ def check(path: str | os.PathLike) -> list[str]:
     (up to 24.x), else its successor, the ``UsdValidation`` framework that
     ``usdchecker`` runs (all registered validators), plus :func:`model_problems`.
     """
+    # lazy: usd-core is heavy; only USD output needs it
     from pxr import Usd, UsdUtils
 
     path = str(path)
@@ -458,6 +463,7 @@ def check(path: str | os.PathLike) -> list[str]:
             *checker.GetWarnings(),
             *(model_problems(stage) if stage else []),
         ]
+    # lazy: usd-core is heavy; only USD output needs it
     from pxr import UsdValidation
 
     stage = Usd.Stage.Open(path)

@@ -8,9 +8,10 @@ MAJOR: data changed.
 from __future__ import annotations
 
 import dataclasses
+import dataclasses as dc
 from dataclasses import dataclass, field
 
-from builder import schema
+from builder import procedural, schema
 from builder.difficulty import Tiers
 from builder.errors import ConfigError, UnknownNameError
 from builder.states import EnumerationConfig
@@ -213,7 +214,6 @@ def _procedural_split(index: int) -> str:
 
 
 def _procedural(per_class: int) -> tuple[FurnitureSpec, ...]:
-    from builder import procedural
 
     return tuple(
         FurnitureSpec(procedural.procedural_id(cls, i), cls, _procedural_split(i), "procedural")
@@ -223,7 +223,6 @@ def _procedural(per_class: int) -> tuple[FurnitureSpec, ...]:
 
 
 def _v2() -> VersionConfig:
-    import dataclasses as dc
 
     light = dc.replace(
         EnumerationConfig(), cap=100, expand_cap=20, expand_cap_correct=6, option_budget=1500

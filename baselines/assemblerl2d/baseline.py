@@ -30,9 +30,10 @@ from baselines.assemblerl2d.model_card import (
     _file_id,
     write_model_card,
 )
-from benchmark.data import PairSet
+from benchmark.data import BenchmarkData, PairSet
 from benchmark.interfaces import Baseline
 from benchmark.registry import get_task, register_baseline
+from benchmark.runner import cap_pairs
 from builder.errors import ConfigError, DatasetError
 from builder.geometry import rng_for
 
@@ -80,7 +81,10 @@ class AssembleRL2D(Baseline):
         return encoder_kwargs(self.encoder, settings)
 
     def _new_net(self, settings: Settings):
+        # lazy: torch is heavy; only code that builds a model imports it
         from baselines import models
+
+        # lazy: torch is heavy; only code that builds a model imports it
         from baselines.assemblerl2d import training
 
         net = training.new_net(self.encoder, self.encoder_kwargs(settings), self.torch_seed,
@@ -98,6 +102,7 @@ class AssembleRL2D(Baseline):
 
     # ------------------------------------------------------------------- fitting
     def fit(self, pairs: PairSet) -> None:
+        # lazy: torch is heavy; only code that builds a model imports it
         from baselines.assemblerl2d import training as T
 
         if self.opts.get("checkpoint"):
@@ -165,8 +170,8 @@ class AssembleRL2D(Baseline):
         mode = self.opts.get("pretrained") or ("auto" if self.budget.name == "cpu" else "none")
         if mode == "none":
             return {"source": "none"}
+        # lazy: torch is heavy; only code that builds a model imports it
         from baselines.assemblerl2d import pretraining
-        from benchmark.data import BenchmarkData
 
         data = pairs.data if mode == "auto" else BenchmarkData(mode)
         if mode != "auto":  # never pretrain on furniture this run validates or tests on
@@ -199,8 +204,8 @@ class AssembleRL2D(Baseline):
         return out
 
     def _val_inputs(self, pairs: PairSet):
+        # lazy: torch is heavy; only code that builds a model imports it
         from baselines.assemblerl2d.training import load_inputs
-        from benchmark.runner import cap_pairs
 
         try:
             val = get_task(pairs.task).pairs(pairs.data, "validation")
@@ -211,8 +216,8 @@ class AssembleRL2D(Baseline):
 
     def _train_eval_inputs(self, pairs: PairSet):
         """A fixed sample of training pairs, scored in eval mode after training."""
+        # lazy: torch is heavy; only code that builds a model imports it
         from baselines.assemblerl2d.training import load_inputs
-        from benchmark.runner import cap_pairs
 
         sub = cap_pairs(pairs, self.settings.val_pairs,
                         rng_for("assemblerl2d-train-eval", pairs.task, self.seed))
@@ -220,6 +225,7 @@ class AssembleRL2D(Baseline):
 
     # ---------------------------------------------------------------- predicting
     def predict(self, pairs: PairSet) -> np.ndarray:
+        # lazy: torch is heavy; only code that builds a model imports it
         from baselines.assemblerl2d import training as T
 
         if not self.nets:
@@ -249,6 +255,7 @@ class AssembleRL2D(Baseline):
         return self.report
 
     def config(self) -> dict:
+        # lazy: torch is heavy; only code that builds a model imports it
         from baselines import models
 
         s = self.settings
@@ -302,6 +309,7 @@ class AssembleRL2D(Baseline):
 
     def save_checkpoint(self, path: str | Path) -> Path:
         """Write the trained model(s) atomically; returns the path."""
+        # lazy: torch is heavy; only code that builds a model imports it
         from baselines.assemblerl2d.training import save_blob
 
         return save_blob(self.checkpoint_blob(), path)
@@ -315,7 +323,10 @@ class AssembleRL2D(Baseline):
         self._load_checkpoint(path, check_seed=False)
 
     def _load_checkpoint(self, path: str | Path, *, check_seed: bool = True) -> None:
+        # lazy: torch is heavy; only code that builds a model imports it
         from baselines import models
+
+        # lazy: torch is heavy; only code that builds a model imports it
         from baselines.assemblerl2d import training
 
         blob = models.load_state_dict(path, "--checkpoint")

@@ -85,6 +85,7 @@ def settings_for(budget_name: str) -> Settings:
     try:
         return SETTINGS[budget_name]
     except KeyError:
+        # lazy: optional dependency: a missing one gets a clear message
         from builder.errors import UnknownNameError
 
         raise UnknownNameError("budget", budget_name, SETTINGS) from None

@@ -14,6 +14,7 @@ from baselines.assemblerl2d.config import (
     LEARNING_RATES,
     THESIS_FIGURES,
 )
+from builder.store import atomic_write_text
 
 if TYPE_CHECKING:
     from baselines.assemblerl2d.baseline import AssembleRL2D
@@ -140,7 +141,6 @@ def _yaml(value, indent: int = 0) -> list[str]:
 def write_model_card(path: str | Path, model: AssembleRL2D, record: dict,
                      checkpoint: Path) -> Path:
     """Fill ``baselines/templates/model_card.md`` for a trained (or loaded) model; atomically."""
-    from builder.store import atomic_write_text
 
     rep = model.report or {}
     cfg = record.get("baseline_config") or model.config()

@@ -31,6 +31,7 @@ them by default.
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from pathlib import Path
@@ -39,6 +40,7 @@ import numpy as np
 
 from builder.errors import DatasetError
 from builder.geometry import rng_for, stable_seed
+from builder.store import atomic_write_text
 
 DRAWING_FORMAT = "assembly2d.drawing-encoder"
 POINT_FORMAT = "assembly2d.point-encoder"  # the same as baselines.pretrain.FORMAT
@@ -110,9 +112,13 @@ def _sample(ids: np.ndarray, n: int | None, key: str) -> np.ndarray:
 def _train(encode, heads, inputs, labels: dict, *, epochs: int, per_epoch: int | None,
            batch_size: int, lr: float, seed: int, what: str, augment=None) -> dict:
     """The shared loop: sum of cross-entropies of ``heads`` on ``encode(batch)``."""
+    # lazy: torch is heavy; only code that builds a model imports it
     import torch
+
+    # lazy: torch is heavy; only code that builds a model imports it
     from torch import nn
 
+    # lazy: torch is heavy; only code that builds a model imports it
     from baselines.assemblerl2d.training import make_optimizer
 
     n = len(next(iter(labels.values())))
@@ -165,10 +171,16 @@ def pretrain_drawings(data, settings, *, epochs: int, per_epoch: int | None,
     ``max_views``: a fixed sample of the training views at most (reading every PNG of a
     version-2 build would take longer than the pretraining itself).
     """
+    # lazy: torch is heavy; only code that builds a model imports it
     import torch
+
+    # lazy: torch is heavy; only code that builds a model imports it
     from torch import nn
 
+    # lazy: torch is heavy; only code that builds a model imports it
     from baselines import models
+
+    # lazy: torch is heavy; only code that builds a model imports it
     from baselines.assemblerl2d.training import torch_context
 
     view_ids, labels, sizes = drawing_labels(data)
@@ -204,10 +216,16 @@ def pretrain_points(data, settings, encoder: str, encoder_kwargs: dict, *, epoch
                     batch_size: int = 16, lr: float = 1e-3, seed: int = 8,
                     threads: int = 1) -> dict:
     """A point encoder on training states (class, placed-fraction heads); the checkpoint."""
+    # lazy: torch is heavy; only code that builds a model imports it
     import torch
+
+    # lazy: torch is heavy; only code that builds a model imports it
     from torch import nn
 
+    # lazy: torch is heavy; only code that builds a model imports it
     from baselines import models
+
+    # lazy: torch is heavy; only code that builds a model imports it
     from baselines.assemblerl2d.training import (
         attach_geometry,
         batch_geometry,
@@ -233,6 +251,7 @@ def pretrain_points(data, settings, encoder: str, encoder_kwargs: dict, *, epoch
             torch.default_generator.manual_seed(seed)
             enc = models.point_encoder(encoder, **encoder_kwargs)
             heads = nn.ModuleDict({k: nn.Linear(models.FEATURE_DIM, sizes[k]) for k in labels})
+        # lazy: torch is heavy; only code that builds a model imports it
         from baselines.assemblerl2d.training import Inputs
 
         held = attach_geometry(Inputs(
@@ -278,8 +297,8 @@ CARD = """# Pretrained {what} ({encoder}), assembly2d own-data stand-in
 
 def save(blob: dict, path: str | Path) -> Path:
     """Write the checkpoint and its model card (``README.md`` beside it), atomically."""
+    # lazy: torch is heavy; only code that builds a model imports it
     from baselines.assemblerl2d.training import save_blob
-    from builder.store import atomic_write_text
 
     path = save_blob(blob, path)
     c = blob["curves"]
@@ -302,7 +321,6 @@ def save(blob: dict, path: str | Path) -> Path:
 def cache_dir() -> Path:
     """Where :func:`ensure_pretrained` keeps checkpoints: ``ASSEMBLY2D_PRETRAINED`` or
     ``~/.cache/assembly2d/pretrained``."""
-    import os
 
     env = os.environ.get("ASSEMBLY2D_PRETRAINED")
     return Path(env) if env else Path.home() / ".cache" / "assembly2d" / "pretrained"

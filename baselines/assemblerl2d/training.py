@@ -32,6 +32,7 @@ from baselines.assemblerl2d.config import (
 from benchmark.data import PairSet
 from benchmark.progress import track
 from builder.geometry import rng_for
+from builder.store import atomic_path
 
 
 @contextlib.contextmanager
@@ -334,7 +335,6 @@ def train_model(
 # -------------------------------------------------------------------- checkpoints
 def save_blob(blob: dict, path: str | Path) -> Path:
     """``torch.save`` a checkpoint dict atomically; returns the path."""
-    from builder.store import atomic_path
 
     buf = io.BytesIO()
     torch.save(blob, buf)

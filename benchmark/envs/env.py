@@ -12,9 +12,12 @@ from gymnasium import spaces
 
 from benchmark.envs.actions import ActionSpec, InvalidActionError
 from benchmark.envs.goals import goal_drawing
+from benchmark.rewards import make_reward
 from builder import geometry
 from builder.errors import ConfigError
 from builder.loading import load_furniture
+from builder.pointcloud import sample_state
+from builder.render import render_furniture
 from builder.space import MemoizedSpace
 from builder.states import CORRECT, AssemblyNode, AssemblyState, Attach, EnumerationConfig
 
@@ -162,7 +165,6 @@ class AssembleEnv(gym.Env):
         goal_channel: bool = True,
         render_mode: str | None = None,
     ):
-        from benchmark.rewards import make_reward
 
         f = load(furniture, assets)
         self.furniture = f
@@ -409,7 +411,6 @@ class AssembleEnv(gym.Env):
         """The current state drawn like the goal, ``(goal_size, goal_size, 3) uint8``."""
         if self.render_mode != "rgb_array" or self._node is None:
             return None
-        from builder.render import render_furniture
 
         img = render_furniture(self.furniture, self.goal_azimuth, self._state.pose_map(),
                                size=self.goal_size)
@@ -539,7 +540,6 @@ class AssembleEnv(gym.Env):
             obs["adjacency"] = adj
             obs["node_mask"] = self._node_mask.copy()
         if "points" in self.observe:
-            from builder.pointcloud import sample_state
 
             # keyed by the number of parts placed: an invalid action resamples nothing
             rng = geometry.rng_for("assemble-points", f.id, self._episode_key,

@@ -6,12 +6,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from builder import geometry
+from builder import geometry, sample
 from builder.errors import ConfigError
 from builder.furniture import Furniture
 from builder.procedural import designs as _designs  # noqa: F401  (registers every design)
 from builder.procedural.build import FAMILY, _Build
 from builder.procedural.registry import DESIGNS, check_class, maker
+from builder.proximity import SurfaceQuery
 
 #: Bumped whenever the same (class, index, seed) would give different geometry or sites,
 #: so a dataset version can record which generator made its furniture.
@@ -105,10 +106,9 @@ def max_penetration(f: Furniture, count: int = 2048) -> tuple[float, tuple[int, 
     pair : (int, int) or None
         ``(sampled part, containing part)`` of the deepest point.
     """
+    # lazy: trimesh is slow to import; only mesh work needs it
     import trimesh
 
-    from builder import sample
-    from builder.proximity import SurfaceQuery
 
     queries = [SurfaceQuery(p.vertices, p.faces) for p in f.parts]
     pts = []

@@ -103,6 +103,7 @@ def _union(*meshes: Mesh) -> Mesh:
     manifold: concatenated bodies would keep coincident internal faces, which make
     ray-parity inside tests (:meth:`SurfaceQuery.inside`) unreliable.
     """
+    # lazy: manifold3d is heavy; only mesh booleans need it
     import manifold3d
 
     solids = [
