@@ -1,0 +1,423 @@
+"""``viewmatch``: the drawing compared with the cloud's projections at every azimuth.
+
+See :mod:`baselines.viewmatch` for the method; this module holds the settings per
+budget, training, scoring, checkpoints and the model card. torch is imported when a
+model is built or used, not when the registry imports the module.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from benchmark.data import PairSet
+from benchmark.interfaces import Baseline
+from benchmark.progress import track
+from benchmark.registry import get_task, register_baseline
+from builder.errors import ConfigError, DatasetError
+from builder.geometry import rng_for, stable_seed
+
+CHECKPOINT_FORMAT = "assembly2d-viewmatch"
+CHECKPOINT_VERSION = 1
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Hyper-parameters of one budget (recorded in results and checkpoints).
+
+    Attributes
+    ----------
+    res : int
+        Side of the drawing and projection images (the 256 px camera scaled down).
+    width : int
+        First conv layer's channels per branch (then x2, x4).
+    pooling : str
+        ``max`` or ``attention`` over azimuths.
+    train_azimuths : int
+        Azimuths per training pair: the drawing's own and ``train_azimuths - 1`` others
+        of the split drawn at random (all azimuths of the split when scoring).
+    azimuth_step : int
+        Scoring uses every ``azimuth_step``-th azimuth of the split (1: all).
+    pairs_per_epoch : int or None
+        Training pairs per epoch (drawn without replacement); ``None``: all.
+    val_pairs : int
+        Validation pairs scored after each epoch (a fixed stratified sample).
+    val_azimuth_step : int
+        Azimuth step of that validation scoring (a cheaper, coarser search; curves only).
+    """
+
+    res: int = 64
+    width: int = 16
+    pooling: str = "max"
+    train_azimuths: int = 4
+    azimuth_step: int = 1
+    batch_size: int = 32
+    lr: float = 2e-3
+    weight_decay: float = 1e-4
+    pairs_per_epoch: int | None = None
+    val_pairs: int = 400
+    val_azimuth_step: int = 6
+    threads: int = 2
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+SETTINGS: dict[str, Settings] = {
+    "smoke": Settings(width=8, train_azimuths=3, pairs_per_epoch=512, val_pairs=100,
+                      val_azimuth_step=12),
+    # sized for <= 30 min on 2 shared cores (train pairs/s measured in the run's curves)
+    "cpu": Settings(width=12, train_azimuths=3, pairs_per_epoch=8000),
+    "full": Settings(width=32, train_azimuths=8, val_pairs=1500, val_azimuth_step=2),
+}
+
+
+def torch_seed_of(seed: int) -> int:
+    return stable_seed("viewmatch", seed) % (1 << 63)
+
+
+def threads_of(settings: Settings) -> int:
+    """torch threads: ``ASSEMBLY2D_TORCH_THREADS``, else the settings' count, at most the
+    cores this process may run on (``bench-env`` pins one)."""
+    env = os.environ.get("ASSEMBLY2D_TORCH_THREADS")
+    n = int(env) if env and env.isdigit() and int(env) > 0 else settings.threads
+    try:
+        return max(1, min(n, len(os.sched_getaffinity(0))))
+    except AttributeError:  # no sched_getaffinity (macOS)
+        return n
+
+
+def _auroc(labels: np.ndarray, scores: np.ndarray) -> float | None:
+    from sklearn.metrics import roc_auc_score
+
+    return float(roc_auc_score(labels, scores)) if len(set(labels.tolist())) == 2 else None
+
+
+@register_baseline("viewmatch")
+class ViewMatch(Baseline):
+    """Two-branch CNN: the drawing vs. the cloud splatted at each azimuth, pooled (max)."""
+
+    trains = True
+    description = ("drawing vs. depth+normal splats of the cloud at every view azimuth; "
+                   "two-branch CNN, max over azimuths")
+    options = {
+        "checkpoint": "load this trained model (model.pt of an earlier run) instead of training",
+        "azimuth_step": "score every k-th azimuth of the split (default: the budget's, 1 = all)",
+    }
+
+    def __init__(self, *, seed=0, budget=None, device="cpu", options=None):
+        super().__init__(seed=seed, budget=budget, device=device, options=options)
+        self.settings = SETTINGS[self.budget.name]
+        self.torch_seed = torch_seed_of(self.seed)
+        self.net = None
+        self.report: dict | None = None
+        self.trained_on: dict | None = None
+        self.checkpoint_meta: dict | None = None
+        step = self.opts.get("azimuth_step")
+        if step is not None:
+            if not step.isdigit() or int(step) < 1:
+                raise ConfigError(f"{self.name}: azimuth_step={step!r}: expected an integer >= 1")
+        self._splatter = None
+
+    # ------------------------------------------------------------------ pieces
+    def _new_net(self, settings: Settings):
+        import torch
+
+        from baselines.viewmatch.net import ViewMatchNet
+
+        with torch.random.fork_rng(devices=[]):
+            torch.default_generator.manual_seed(self.torch_seed)
+            return ViewMatchNet(settings.width, settings.pooling)
+
+    def splatter(self):
+        from baselines.viewmatch.render import Splatter
+
+        if self._splatter is None or self._splatter.res != self.settings.res:
+            self._splatter = Splatter(self.settings.res)
+        return self._splatter
+
+    def _drawings(self, data, view_ids) -> np.ndarray:
+        """``(len(view_ids), 2, res, res) float32`` drawing inputs (memoized per view)."""
+        from baselines.viewmatch.render import drawing_input
+
+        memo = data.memo.setdefault(("viewmatch-drawing", self.settings.res), {})
+        out = np.empty((len(view_ids), 2, self.settings.res, self.settings.res), np.float32)
+        for i, v in enumerate(view_ids):
+            x = memo.get(v)
+            if x is None:
+                x = memo[v] = drawing_input(data.image(v), self.settings.res)
+            out[i] = x
+        return out
+
+    def scoring_azimuths(self, data, split: str) -> np.ndarray:
+        step = int(self.opts.get("azimuth_step") or self.settings.azimuth_step)
+        return np.asarray(data.azimuths(split), dtype=np.int64)[::step]
+
+    # ------------------------------------------------------------------ fitting
+    def fit(self, pairs: PairSet) -> None:
+        if self.opts.get("checkpoint"):
+            self._load_checkpoint(self.opts["checkpoint"])
+            return
+        import torch
+
+        from baselines.assemblerl2d.training import make_optimizer, torch_context
+
+        s = self.settings
+        t_load = time.perf_counter()
+        f = pairs.frame
+        data = pairs.data
+        state_ids, state_index = np.unique(f["state_id"].to_numpy(str), return_inverse=True)
+        view_ids, view_index = np.unique(f["view_id"].to_numpy(str), return_inverse=True)
+        pts, nrm = data.clouds(state_ids, normals=True, cache=False)
+        pts, nrm = torch.from_numpy(np.asarray(pts, np.float32)), torch.from_numpy(
+            np.asarray(nrm, np.float32))
+        drawings = torch.from_numpy(self._drawings(data, view_ids))
+        az_of = dict(zip(data.views["view_id"], data.views["azimuth"].astype(np.int64),
+                         strict=True))
+        true_az = np.array([az_of[v] for v in view_ids], np.int64)[view_index]
+        split_az = np.asarray(data.azimuths(pairs.split), np.int64)
+        labels = torch.from_numpy(f["label"].to_numpy(np.float32))
+        val = self._val_pairs(pairs)
+        load_s = time.perf_counter() - t_load
+
+        n = len(pairs)
+        k = min(s.train_azimuths, len(split_az))
+        per_epoch = min(s.pairs_per_epoch or n, n)
+        epochs = self.budget.epochs
+        order = torch.Generator().manual_seed(stable_seed("viewmatch-order", self.torch_seed))
+        az_rng = rng_for("viewmatch-azimuths", self.torch_seed)
+        curves = {k_: [] for k_ in ("epoch", "lr_factor", "train_loss", "train_accuracy",
+                                    "val_loss", "val_accuracy", "val_auroc", "train_pairs",
+                                    "train_seconds")}
+        with torch_context(self.device, threads_of(s)):
+            net = self._new_net(s).to(self.device)
+            opt = make_optimizer(net.parameters(), weight_decay=s.weight_decay)
+            for g in opt.param_groups:
+                g["lr"] = s.lr
+            splat = self.splatter()
+            steps_total = epochs * -(-per_epoch // s.batch_size)
+            step = 0
+            for epoch in range(1, epochs + 1):
+                net.train()
+                perm = torch.randperm(n, generator=order)[:per_epoch]
+                loss_sum, right, t_train = 0.0, 0, 0.0
+                batches = range(0, per_epoch, s.batch_size)
+                for b0 in track(batches, f"{self.name}: epoch {epoch}/{epochs}", len(batches)):
+                    t0 = time.perf_counter()
+                    idx = perm[b0 : b0 + s.batch_size].numpy()
+                    # the drawing's own azimuth and k-1 others of the split
+                    az = np.empty((len(idx), k), np.int64)
+                    az[:, 0] = true_az[idx]
+                    for i, a0 in enumerate(az[:, 0]):
+                        others = split_az[split_az != a0]
+                        az[i, 1:] = az_rng.choice(others, k - 1, replace=False)
+                    si = torch.from_numpy(state_index[idx])
+                    x = splat.splat(pts[si].to(self.device), nrm[si].to(self.device), az)
+                    d = drawings[torch.from_numpy(view_index[idx])].to(self.device)
+                    y = labels[torch.from_numpy(idx)].to(self.device)
+                    for g in opt.param_groups:  # linear decay per step
+                        g["lr"] = s.lr * (1.0 - step / steps_total)
+                    logits = net(d, x)
+                    loss = torch.nn.functional.binary_cross_entropy_with_logits(logits, y)
+                    opt.zero_grad(set_to_none=True)
+                    loss.backward()
+                    opt.step()
+                    step += 1
+                    t_train += time.perf_counter() - t0
+                    loss_sum += float(loss.detach()) * len(idx)
+                    right += int(((logits.detach() >= 0).float() == y).sum())
+                curves["epoch"].append(epoch)
+                curves["lr_factor"].append(round(1.0 - step / steps_total, 6))
+                curves["train_loss"].append(loss_sum / per_epoch)
+                curves["train_accuracy"].append(right / per_epoch)
+                curves["train_pairs"].append(per_epoch)
+                curves["train_seconds"].append(round(t_train, 3))
+                self.net = net
+                if val is not None:
+                    vs = self._score(val, s.val_azimuth_step, label="val")
+                    y_val = val.labels.astype(np.float64)
+                    p = np.clip(vs, 1e-7, 1 - 1e-7)
+                    curves["val_loss"].append(float(-np.mean(
+                        y_val * np.log(p) + (1 - y_val) * np.log(1 - p))))
+                    curves["val_accuracy"].append(float(((vs >= 0.5) == (y_val == 1)).mean()))
+                    curves["val_auroc"].append(_auroc(y_val, vs))
+                else:
+                    for key in ("val_loss", "val_accuracy", "val_auroc"):
+                        curves[key].append(None)
+                print(f"{self.name}: epoch {epoch}/{epochs}: train loss "
+                      f"{curves['train_loss'][-1]:.4f}, acc {curves['train_accuracy'][-1]:.3f};"
+                      f" val AUROC {curves['val_auroc'][-1]}; "
+                      f"{per_epoch / max(t_train, 1e-9):.1f} pairs/s", file=sys.stderr,
+                      flush=True)
+            net.cpu()
+        seconds = sum(curves["train_seconds"])
+        n_pairs = sum(curves["train_pairs"])
+        self.trained_on = {"task": pairs.task, "split": pairs.split, "n_pairs": n,
+                           "dataset": data.describe()}
+        self.report = {
+            "curves": {"viewmatch": curves},
+            "throughput": {"train_pairs": n_pairs, "train_seconds": round(seconds, 3),
+                           "pairs_per_s": round(n_pairs / seconds, 3) if seconds else None},
+            "load_s": round(load_s, 3),
+            "device": self.device,
+            "threads": threads_of(s),
+            "checkpoint": None,
+        }
+
+    def _val_pairs(self, pairs: PairSet) -> PairSet | None:
+        from benchmark.runner import cap_pairs
+
+        try:
+            val = get_task(pairs.task).pairs(pairs.data, "val")
+        except (DatasetError, KeyError, LookupError):
+            return None
+        return cap_pairs(val, self.settings.val_pairs, rng_for("viewmatch-val", pairs.task))
+
+    # --------------------------------------------------------------- predicting
+    def predict(self, pairs: PairSet) -> np.ndarray:
+        if self.net is None:
+            raise RuntimeError(f"{self.name}: predict() before fit()")
+        from baselines.assemblerl2d.training import torch_context
+
+        with torch_context(self.device, threads_of(self.settings)):
+            scores = self._score(pairs, None)
+        self.net.cpu()
+        return scores
+
+    def azimuth_logits(self, pairs: PairSet, step: int | None = None):
+        """Per-azimuth logits ``(len(pairs), a) float32`` and the azimuths ``(a,) int64``."""
+        return self._score(pairs, step, per_azimuth=True)
+
+    def _score(self, pairs: PairSet, step: int | None, *, per_azimuth: bool = False,
+               label: str | None = None):
+        """Scores ``(n,) float64`` (or per-azimuth logits) of pairs; each cloud splatted
+        and each drawing encoded once, clouds in chunks of states."""
+        import torch
+
+        net = self.net.to(self.device).eval()
+        data = pairs.data
+        azim = self.scoring_azimuths(data, pairs.split)
+        if step is not None:
+            azim = np.asarray(data.azimuths(pairs.split), np.int64)[::step]
+        f = pairs.frame
+        state_ids, state_index = np.unique(f["state_id"].to_numpy(str), return_inverse=True)
+        view_ids, view_index = np.unique(f["view_id"].to_numpy(str), return_inverse=True)
+        a = len(azim)
+        out = np.empty((len(pairs), a) if per_azimuth else len(pairs), np.float64)
+        chunk = max(1, 256 // a)  # states per splat batch
+        order = np.argsort(state_index, kind="stable")
+        bounds = np.searchsorted(state_index[order], np.arange(len(state_ids) + 1))
+        splat = self.splatter()
+        with torch.no_grad():
+            dmaps = torch.cat([net.drawing(torch.from_numpy(
+                self._drawings(data, view_ids[i : i + 256])).to(self.device))
+                for i in range(0, len(view_ids), 256)])
+            chunks = range(0, len(state_ids), chunk)
+            for c0 in track(chunks, f"{self.name} ({label or pairs.task})", len(chunks)):
+                ids = state_ids[c0 : c0 + chunk]
+                p, q = data.clouds(ids, normals=True)
+                p = torch.from_numpy(np.asarray(p, np.float32)).to(self.device)
+                q = torch.from_numpy(np.asarray(q, np.float32)).to(self.device)
+                x = splat.splat(p, q, np.broadcast_to(azim, (len(ids), a)))
+                pm = net.projection(x.flatten(0, 1))
+                pm = pm.reshape(len(ids), a, *pm.shape[1:])
+                rows = order[bounds[c0] : bounds[c0 + len(ids)]]
+                local = torch.from_numpy(state_index[rows] - c0)
+                logits = net.compare(dmaps[torch.from_numpy(view_index[rows])], pm[local])
+                if per_azimuth:
+                    out[rows] = logits.double().cpu().numpy()
+                else:
+                    out[rows] = torch.sigmoid(net.pool(logits).double()).cpu().numpy()
+        return (out, azim) if per_azimuth else out
+
+    # ---------------------------------------------------------------- reporting
+    def training_report(self) -> dict | None:
+        return self.report
+
+    def config(self) -> dict:
+        s = self.settings
+        return {
+            "model": (f"two-branch conv stacks ({s.width}-{2 * s.width}-{4 * s.width}, "
+                      f"stride 2, batch norm) on {s.res}x{s.res} drawing (ink max/mean) and "
+                      "projection (mask, depth, camera-frame normal) images; concatenated "
+                      f"{s.res // 8}x{s.res // 8} maps -> conv head -> logit per azimuth; "
+                      f"{s.pooling} over azimuths"),
+            "loss": "binary cross-entropy on the pooled logit",
+            "optimizer": "AdamW", "lr": s.lr, "weight_decay": s.weight_decay,
+            "schedule": "lr decays linearly to 0 over all steps",
+            "epochs": self.budget.epochs,
+            "azimuths": {"train": f"the drawing's own + {s.train_azimuths - 1} random of the split",
+                         "score": f"every {int(self.opts.get('azimuth_step') or s.azimuth_step)}"
+                                  "-th azimuth of the split"},
+            "settings": s.to_dict(),
+            "torch_seed": self.torch_seed,
+            "threads": threads_of(s),
+            "deterministic": True,
+            "checkpoint": self.opts.get("checkpoint"),
+            "trained_on": self.trained_on,
+        }
+
+    # -------------------------------------------------------------- checkpoints
+    def checkpoint_blob(self) -> dict:
+        return {
+            "format": CHECKPOINT_FORMAT, "format_version": CHECKPOINT_VERSION,
+            "baseline": self.name, "seed": self.seed, "torch_seed": self.torch_seed,
+            "budget": self.budget.to_dict(), "settings": self.settings.to_dict(),
+            "trained_on": self.trained_on, "training": self.report,
+            "model": self.net.state_dict(),
+        }
+
+    def save_checkpoint(self, path: str | Path) -> Path:
+        from baselines.assemblerl2d.training import save_blob
+
+        if self.net is None:
+            raise RuntimeError(f"{self.name}: nothing trained to save")
+        return save_blob(self.checkpoint_blob(), path)
+
+    def load(self, path: str | Path) -> None:
+        """Load a :meth:`save_checkpoint` file (the ``learned2d`` reward's hook)."""
+        self._load_checkpoint(path, check_seed=False)
+
+    def _load_checkpoint(self, path: str | Path, *, check_seed: bool = True) -> None:
+        from baselines import models
+
+        blob = models.load_state_dict(path, "--checkpoint")
+        if blob.get("format") != CHECKPOINT_FORMAT or "model" not in blob:
+            raise ConfigError(f"--checkpoint {path}: not a viewmatch checkpoint")
+        if blob.get("format_version") != CHECKPOINT_VERSION:
+            raise ConfigError(f"--checkpoint {path}: format version {blob.get('format_version')}"
+                              f", this code reads {CHECKPOINT_VERSION}")
+        if check_seed and blob.get("seed") != self.seed:
+            raise ConfigError(f"--checkpoint {path}: trained with seed {blob.get('seed')}; "
+                              f"run with --seeds {blob.get('seed')}")
+        self.seed, self.torch_seed = int(blob["seed"]), int(blob["torch_seed"])
+        self.settings = replace(Settings(), **blob["settings"])
+        net = self._new_net(self.settings)
+        try:
+            net.load_state_dict(blob["model"])
+        except RuntimeError as exc:
+            raise ConfigError(f"--checkpoint {path}: the model does not fit "
+                              f"({str(exc).splitlines()[0]})") from None
+        self.net = net
+        self.trained_on = blob.get("trained_on")
+        self.report = dict(blob.get("training") or {}, checkpoint=str(path))
+        self.checkpoint_meta = {"path": str(path), "budget": blob.get("budget")}
+
+    def save_artifacts(self, out_dir: str | Path, stem: str, record: dict) -> list[Path]:
+        """``models/<stem>/model.pt`` (unless loaded from one) and its model card."""
+        from baselines.viewmatch.model_card import write_model_card
+
+        folder = Path(out_dir) / "models" / stem
+        written = []
+        if self.checkpoint_meta is None:
+            ckpt = self.save_checkpoint(folder / "model.pt")
+            written.append(ckpt)
+        else:
+            ckpt = Path(self.checkpoint_meta["path"])
+        written.append(write_model_card(folder / "README.md", self, record, ckpt))
+        return written

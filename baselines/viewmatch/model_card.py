@@ -1,0 +1,94 @@
+"""The model card of a trained ``viewmatch`` model (``README.md`` beside its checkpoint)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from baselines.viewmatch.baseline import ViewMatch
+
+
+def _fmt(m: dict | None) -> str:
+    if not m or m.get("value") is None:
+        return "–"
+    ci = m.get("ci95")
+    return f"{m['value']:.3f} [{ci[0]:.3f}, {ci[1]:.3f}]" if ci else f"{m['value']:.3f}"
+
+
+def _num(x, digits: int = 4) -> str:
+    return "–" if x is None else f"{x:.{digits}f}"
+
+
+def write_model_card(path: str | Path, model: ViewMatch, record: dict,
+                     checkpoint: Path) -> Path:
+    """Write the card of a trained (or loaded) model atomically; returns the path."""
+    from builder.store import atomic_write_text
+
+    rep = model.report or {}
+    cfg = record.get("baseline_config") or model.config()
+    trained = model.trained_on or {}
+    ds = record.get("dataset", {})
+    m = record.get("metrics", {})
+    hard = (record.get("hard") or {}).get("metrics", {})
+    abl = (record.get("ablation") or {}).get("shuffled_drawing") or {}
+    lines = [
+        f"# Model card: {model.name}",
+        "",
+        model.description,
+        "",
+        "## Model",
+        "",
+        f"- {cfg.get('model')}",
+        f"- loss: {cfg.get('loss')}; {cfg.get('optimizer')}, lr {cfg.get('lr')}, "
+        f"weight decay {cfg.get('weight_decay')}; {cfg.get('schedule')}",
+        f"- azimuths: {cfg.get('azimuths')}",
+        f"- seed {model.seed} (torch seed {model.torch_seed}); deterministic algorithms, "
+        f"{cfg.get('threads')} threads",
+        f"- checkpoint: `{checkpoint}`",
+        "",
+        "## Training data",
+        "",
+        f"- task `{trained.get('task')}`, split `{trained.get('split')}`, "
+        f"{trained.get('n_pairs')} pairs; dataset "
+        f"{(trained.get('dataset') or {}).get('name')} "
+        f"{(trained.get('dataset') or {}).get('version')} "
+        f"(fingerprint {(trained.get('dataset') or {}).get('fingerprint')})",
+        f"- budget: {record.get('budget')}",
+        "",
+        "## Evaluation",
+        "",
+        f"Task `{record.get('task')}` on {ds.get('name')} {ds.get('version')} "
+        f"(fingerprint {ds.get('fingerprint')}):",
+        "",
+        "| metric | value [95% CI] |",
+        "|---|---:|",
+        f"| AUROC | {_fmt(m.get('auroc'))} |",
+        f"| accuracy | {_fmt(m.get('accuracy'))} |",
+        f"| hard-tier AUROC | {_fmt(hard.get('auroc'))} |",
+        f"| shuffled-drawing AUROC | {_fmt(abl.get('auroc'))} |",
+        "",
+        "## Training curves",
+        "",
+        "| epoch | train loss | train acc. | val loss | val acc. | val AUROC |",
+        "|---:|---:|---:|---:|---:|---:|",
+    ]
+    for c in (rep.get("curves") or {}).values():
+        for i, e in enumerate(c["epoch"]):
+            lines.append(f"| {e} | {_num(c['train_loss'][i])} | {_num(c['train_accuracy'][i], 3)}"
+                         f" | {_num(c['val_loss'][i])} | {_num(c['val_accuracy'][i], 3)} | "
+                         f"{_num(c['val_auroc'][i], 3)} |")
+    lines += [
+        "",
+        "Validation curves score a fixed sample of validation pairs with a coarser azimuth "
+        "search (every `val_azimuth_step`-th azimuth) than the evaluation.",
+        "",
+        "## Limitations",
+        "",
+        "- Relies on the benchmark's fixed camera protocol (elevation, distance, framing): "
+        "drawings from another camera are out of distribution.",
+        "- A 64x64 splat of 2048 points; details thinner than ~4 px of the 256 px drawing "
+        "are at the edge of what it sees.",
+        "",
+    ]
+    return atomic_write_text(path, "\n".join(lines))

@@ -1,0 +1,131 @@
+"""The two inputs of :mod:`baselines.viewmatch`: drawings pooled to the network's
+resolution, and clouds splatted into depth and normal images by the view camera.
+
+Both are in the drawing's image plane of the camera protocol (:mod:`builder.camera`):
+a cloud rendered at azimuth ``a`` is pixel-aligned with the drawing of azimuth ``a``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from builder import camera
+
+#: Channels of a splat: coverage mask, depth, camera-frame normal (x, y, z).
+SPLAT_CHANNELS = 5
+#: Channels of a drawing: max-pooled and mean-pooled ink.
+DRAWING_CHANNELS = 2
+
+
+def drawing_input(image: np.ndarray, res: int) -> np.ndarray:
+    """A line drawing as the network sees it.
+
+    Parameters
+    ----------
+    image : (s, s) uint8
+        Grey levels, white background (256 px in the view protocol).
+    res : int
+        Output resolution; must divide 256 for the protocol's drawings.
+
+    Returns
+    -------
+    channels : (2, res, res) float32
+        Ink (``1 - grey/255``) max-pooled (thin lines survive) and mean-pooled.
+    """
+    ink = 1.0 - np.asarray(image, dtype=np.float32) / 255.0
+    s = ink.shape[0]
+    if s % res or ink.shape[1] != s:
+        import cv2
+
+        f = max(1, -(-s // res))
+        ink = cv2.resize(ink, (res * f, res * f), interpolation=cv2.INTER_AREA)
+        s = res * f
+    f = s // res
+    blocks = ink.reshape(res, f, res, f)
+    return np.stack([blocks.max(axis=(1, 3)), blocks.mean(axis=(1, 3))]).astype(np.float32)
+
+
+class Splatter:
+    """Cloud -> per-azimuth depth and normal images (z-buffered point splats).
+
+    Parameters
+    ----------
+    res : int
+        Image side in pixels: the protocol's 256 px camera scaled to ``res``.
+    """
+
+    def __init__(self, res: int):
+        self.res = int(res)
+        cam = camera.Camera(0.0)
+        scale = self.res / cam.size
+        self.focal = cam.focal * scale
+        self.centre = cam.size / 2.0 * scale
+        self._memo: dict[int, tuple[torch.Tensor, torch.Tensor]] = {}
+
+    def _camera(self, azimuth: int) -> tuple[torch.Tensor, torch.Tensor]:
+        got = self._memo.get(int(azimuth))
+        if got is None:
+            c = camera.Camera(float(azimuth))
+            rot = torch.from_numpy(c.rotation.astype(np.float32))
+            got = (rot, rot @ torch.from_numpy(c.eye.astype(np.float32)))
+            self._memo[int(azimuth)] = got
+        return got
+
+    def cameras(self, azimuths: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
+        """Rotations ``(..., 3, 3)`` and offsets ``R @ eye`` ``(..., 3)`` float32 of azimuths."""
+        a = np.asarray(azimuths, dtype=np.int64)
+        flat = [self._camera(int(v)) for v in a.reshape(-1)]
+        rot = torch.stack([r for r, _ in flat]).reshape(*a.shape, 3, 3)
+        off = torch.stack([o for _, o in flat]).reshape(*a.shape, 3)
+        return rot, off
+
+    def splat(self, points: torch.Tensor, normals: torch.Tensor,
+              azimuths: np.ndarray) -> torch.Tensor:
+        """Depth and normal images of clouds, each at its own azimuths.
+
+        Parameters
+        ----------
+        points, normals : (b, n, 3) float32
+            Normalized furniture frame (the dataset's clouds).
+        azimuths : (b, k) int
+            Degrees, per cloud.
+
+        Returns
+        -------
+        images : (b, k, 5, res, res) float32
+            Channel 0: 1 where a point lands; 1: the nearest point's depth minus the
+            camera distance, over the bounding radius (0 where empty); 2-4: its normal in
+            camera coordinates (x right, y down, z forward). The nearest point of a pixel
+            wins (ties: the lowest point index), so the result is order-independent.
+        """
+        b, n, _ = points.shape
+        k = np.asarray(azimuths).shape[1]
+        r = self.res
+        dev = points.device
+        rot, off = self.cameras(azimuths)  # (b, k, 3, 3), (b, k, 3)
+        rot, off = rot.to(dev), off.to(dev)
+        cam = torch.einsum("bnj,bkij->bkni", points, rot) - off[:, :, None, :]
+        z = cam[..., 2]
+        inv = self.focal / z
+        u = torch.floor(cam[..., 0] * inv + self.centre).clamp_(0, r - 1)
+        v = torch.floor(cam[..., 1] * inv + self.centre).clamp_(0, r - 1)
+        tile = torch.arange(b * k, device=dev, dtype=u.dtype).reshape(b, k, 1) * (r * r)
+        # exact in float32: pixel ids stay below 2**24 for the batch sizes used here
+        pix = (tile + v * r + u).reshape(-1).long()
+        z = z.reshape(-1)
+        size = b * k * r * r
+        big = b * k * n
+        zbuf = torch.full((size,), float("inf"), device=dev).scatter_reduce_(
+            0, pix, z, reduce="amin", include_self=True)
+        gid = torch.arange(big, device=dev)
+        gid = torch.where(z <= zbuf[pix], gid, big)  # only the front points compete
+        winner = torch.full((size,), big, dtype=torch.long, device=dev).scatter_reduce_(
+            0, pix, gid, reduce="amin", include_self=True)
+        hit = winner < big
+        ncam = torch.einsum("bnj,bkij->bkni", normals, rot).reshape(-1, 3)
+        feats = torch.cat([torch.ones((big, 1), device=dev),
+                           ((z - camera.DISTANCE) / camera.BOUND_RADIUS)[:, None], ncam], dim=1)
+        feats = torch.cat([feats, torch.zeros((1, SPLAT_CHANNELS), device=dev)])  # empty pixel
+        out = feats[torch.where(hit, winner, big)]  # (size, 5)
+        return out.reshape(b, k, r, r, SPLAT_CHANNELS).permute(0, 1, 4, 2, 3).contiguous()
