@@ -67,6 +67,18 @@ def _options(args, baselines: list[str]) -> dict[str, str]:
     return opts
 
 
+def _parse_options(texts: list[str]) -> dict[str, str]:
+    """``name=value`` strings -> a dict (the baseline checks the names)."""
+    opts: dict[str, str] = {}
+    for text in texts:
+        name, sep, value = text.partition("=")
+        name = name.strip().replace("-", "_")
+        if not sep or not name:
+            raise ConfigError(f"--reward-option {text!r}: expected name=value")
+        opts[name] = value
+    return opts
+
+
 def _brief(rec: dict) -> dict:
     """The headline numbers of a record."""
     def pick(m):
@@ -290,12 +302,24 @@ def _cmd_bench_env(args) -> int:
     root = assets_mod.resolve(args.assets, required=False)  # procedural ids need none
     console = Console(stderr=True)
     furniture = [load(i, root) for i in ids]
+    reward_kwargs = None
+    what = args.reward
+    if args.reward == "learned2d":
+        reward_kwargs = {"model": args.reward_model}
+        if args.reward_checkpoint:
+            reward_kwargs["checkpoint"] = args.reward_checkpoint
+        if args.reward_option:
+            reward_kwargs["options"] = _parse_options(args.reward_option)
+        what = f"learned2d ({args.reward_model})"
+    elif args.reward_checkpoint or args.reward_option:
+        raise ConfigError("--reward-checkpoint/--reward-option apply to --reward learned2d")
     with console.status("stepping") as status:
         figures = bench_env(furniture, episodes=args.episodes, policy=args.policy,
                             reward=args.reward, n_points=args.n_points,
+                            reward_kwargs=reward_kwargs,
                             progress=lambda fid: status.update(f"done {fid}"))
     figures["cpu"] = cpu
-    table = Table(title=f"AssembleEnv.step, {args.reward}, {args.policy} policy, "
+    table = Table(title=f"AssembleEnv.step, {what}, {args.policy} policy, "
                         f"{args.episodes} episodes each (first cold), one core (cpu {cpu})")
     for col in ("furniture", "parts", "actions", "steps", "median ms", "p90 ms", "cpu ms",
                 "cold ms", "reset ms"):
@@ -404,6 +428,12 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=int, default=10, help="per furniture (the first is cold)")
     p.add_argument("--policy", choices=["random", "greedy"], default="random")
     p.add_argument("--reward", choices=["oracle3d", "learned2d"], default="oracle3d")
+    p.add_argument("--reward-model", default="silhouette", metavar="BASELINE",
+                   help="conformity baseline behind learned2d (default: silhouette)")
+    p.add_argument("--reward-checkpoint", default=None, metavar="FILE",
+                   help="trained weights of a --reward-model that trains")
+    p.add_argument("--reward-option", action="append", default=[], metavar="NAME=VALUE",
+                   help="an option of the --reward-model (repeatable)")
     p.add_argument("--n-points", type=int, default=2048, help="observed cloud size")
     p.add_argument("--assets", metavar="DIR", default=None)
     p.add_argument("--json", action="store_true", help="last output line: one JSON object")

@@ -30,6 +30,7 @@ def bench_env(
     policy: str = "random",
     reward: str = "oracle3d",
     n_points: int = 2048,
+    reward_kwargs: dict | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> dict:
     """Step times of :class:`benchmark.envs.AssembleEnv`.
@@ -45,6 +46,9 @@ def bench_env(
     reward : str
     n_points : int
         Observed cloud size (the observation includes graph, cloud and drawing).
+    reward_kwargs : dict, optional
+        Options of the reward provider (``learned2d``: ``model``, ``checkpoint``,
+        ``options``).
 
     Returns
     -------
@@ -63,7 +67,7 @@ def bench_env(
     per: dict[str, dict] = {}
     for f in furniture:
         t0 = time.perf_counter()
-        env = AssembleEnv(f, reward=reward, n_points=n_points)
+        env = AssembleEnv(f, reward=reward, n_points=n_points, reward_kwargs=reward_kwargs)
         setup = time.perf_counter() - t0
         w, wc, c, rs = [], [], [], []
         for ep in range(episodes):
@@ -103,6 +107,7 @@ def bench_env(
     med, p90 = _ms(warm)
     return {
         "env_policy": policy, "env_reward": reward, "env_episodes": episodes,
+        "env_reward_kwargs": dict(reward_kwargs or {}),
         "env_n_points": n_points,
         "env_step_ms_median": med, "env_step_ms_p90": p90,
         "env_step_cpu_ms_median": _ms(warm_cpu)[0],

@@ -318,6 +318,8 @@ class Learned2D(RewardProvider):
     seed : int
         Passed to the baseline.
     device : str
+    options : dict of str, optional
+        Further options of the baseline (e.g. viewmatch's ``azimuth_step``).
     """
 
     name = "learned2d"
@@ -334,6 +336,7 @@ class Learned2D(RewardProvider):
         n_points: int = 2048,
         seed: int = 0,
         device: str = "cpu",
+        options: dict | None = None,
     ):
         super().__init__(furniture, goal=goal, bonus=bonus)
         from benchmark.interfaces import Baseline
@@ -352,12 +355,15 @@ class Learned2D(RewardProvider):
         if checkpoint is not None and not Path(checkpoint).is_file():
             raise ConfigError(f"learned2d: checkpoint {checkpoint}: no such file")
         declared = "checkpoint" in getattr(cls, "options", {})
+        extra = {str(k): str(v) for k, v in (options or {}).items()}
+        self.options = extra
         if checkpoint is not None and declared:
             # the baselines' convention: fit() with a checkpoint option loads it, no training
-            self.model = cls(seed=seed, device=device, options={"checkpoint": str(checkpoint)})
+            self.model = cls(seed=seed, device=device,
+                             options={**extra, "checkpoint": str(checkpoint)})
             self.model.fit(self._pairs([]))
         elif checkpoint is not None and hasattr(cls, "load"):
-            self.model = cls(seed=seed, device=device)
+            self.model = cls(seed=seed, device=device, options=extra or None)
             self.model.load(checkpoint)
         elif checkpoint is not None:
             raise ConfigError(f"learned2d: baseline {model!r} takes no checkpoint")
@@ -365,7 +371,7 @@ class Learned2D(RewardProvider):
             raise ConfigError(f"learned2d: baseline {model!r} trains; pass a checkpoint "
                               "(reward_kwargs={'checkpoint': PATH}, --reward-checkpoint)")
         else:
-            self.model = cls(seed=seed, device=device)
+            self.model = cls(seed=seed, device=device, options=extra or None)
 
     def _pairs(self, state_ids: list[str]):
         """A pair set of the goal drawing with each state's cloud, in the given order."""
@@ -399,7 +405,7 @@ class Learned2D(RewardProvider):
 
     def config(self) -> dict:
         return {**super().config(), "model": self.model_name, "checkpoint": self.checkpoint,
-                "split": self.split, "n_points": self.n_points}
+                "split": self.split, "n_points": self.n_points, "options": self.options}
 
 
 #: Reward name -> provider class.

@@ -108,6 +108,8 @@ class ViewMatch(Baseline):
     options = {
         "checkpoint": "load this trained model (model.pt of an earlier run) instead of training",
         "azimuth_step": "score every k-th azimuth of the split (default: the budget's, 1 = all)",
+        "coarse_step": "coarse-to-fine search: every k-th scoring azimuth, then those within "
+                       "k-1 degrees-steps of each pair's best (default 1: exhaustive)",
     }
 
     def __init__(self, *, seed=0, budget=None, device="cpu", options=None):
@@ -118,10 +120,10 @@ class ViewMatch(Baseline):
         self.report: dict | None = None
         self.trained_on: dict | None = None
         self.checkpoint_meta: dict | None = None
-        step = self.opts.get("azimuth_step")
-        if step is not None:
-            if not step.isdigit() or int(step) < 1:
-                raise ConfigError(f"{self.name}: azimuth_step={step!r}: expected an integer >= 1")
+        for opt in ("azimuth_step", "coarse_step"):
+            step = self.opts.get(opt)
+            if step is not None and (not step.isdigit() or int(step) < 1):
+                raise ConfigError(f"{self.name}: {opt}={step!r}: expected an integer >= 1")
         self._splatter = None
 
     # ------------------------------------------------------------------ pieces
@@ -307,6 +309,12 @@ class ViewMatch(Baseline):
         f = pairs.frame
         state_ids, state_index = np.unique(f["state_id"].to_numpy(str), return_inverse=True)
         view_ids, view_index = np.unique(f["view_id"].to_numpy(str), return_inverse=True)
+        coarse = int(self.opts.get("coarse_step") or 1)
+        full = azim
+        if coarse > 1 and not per_azimuth and net.pooling == "max":
+            azim = full[::coarse]
+        else:
+            coarse = 1
         a = len(azim)
         out = np.empty((len(pairs), a) if per_azimuth else len(pairs), np.float64)
         chunk = max(1, 256 // a)  # states per splat batch
@@ -327,13 +335,42 @@ class ViewMatch(Baseline):
                 pm = net.projection(x.flatten(0, 1))
                 pm = pm.reshape(len(ids), a, *pm.shape[1:])
                 rows = order[bounds[c0] : bounds[c0 + len(ids)]]
-                local = torch.from_numpy(state_index[rows] - c0)
-                logits = net.compare(dmaps[torch.from_numpy(view_index[rows])], pm[local])
+                local = state_index[rows] - c0
+                drows = dmaps[torch.from_numpy(view_index[rows])]
+                logits = net.compare(drows, pm[torch.from_numpy(local)])
                 if per_azimuth:
                     out[rows] = logits.double().cpu().numpy()
-                else:
-                    out[rows] = torch.sigmoid(net.pool(logits).double()).cpu().numpy()
+                    continue
+                pooled = net.pool(logits)
+                if coarse > 1:
+                    pooled = self._refine(net, splat, p, q, full, coarse, azim, logits, drows,
+                                          local, pooled)
+                out[rows] = torch.sigmoid(pooled.double()).cpu().numpy()
         return (out, azim) if per_azimuth else out
+
+    @staticmethod
+    def _refine(net, splat, p, q, full, coarse, azim, logits, drows, local, pooled):
+        """The fine stage of the coarse-to-fine search: per state, the azimuths of ``full``
+        within ``coarse - 1`` steps of any of its pairs' best coarse azimuth; each pair's
+        logit is the max over the coarse and these azimuths."""
+        import torch
+
+        pos = {int(v): i for i, v in enumerate(full)}
+        best = azim[logits.argmax(dim=1).cpu().numpy()]
+        pooled = pooled.clone()
+        for st in np.unique(local):
+            mine = np.flatnonzero(local == st)
+            near = sorted({int(full[j]) for b in best[mine]
+                           for j in range(pos[int(b)] - coarse + 1, pos[int(b)] + coarse)
+                           if 0 <= j < len(full)} - set(azim.tolist()))
+            if not near:
+                continue
+            x = splat.splat(p[st : st + 1], q[st : st + 1], np.asarray([near]))
+            pm = net.projection(x[0])[None].expand(len(mine), -1, -1, -1, -1)
+            fine = net.compare(drows[torch.from_numpy(mine)], pm).max(dim=1).values
+            idx = torch.from_numpy(mine)
+            pooled[idx] = torch.maximum(pooled[idx], fine)
+        return pooled
 
     # ---------------------------------------------------------------- reporting
     def training_report(self) -> dict | None:
@@ -351,6 +388,7 @@ class ViewMatch(Baseline):
             "optimizer": "AdamW", "lr": s.lr, "weight_decay": s.weight_decay,
             "schedule": "lr decays linearly to 0 over all steps",
             "epochs": self.budget.epochs,
+            "coarse_step": int(self.opts.get("coarse_step") or 1),
             "azimuths": {"train": f"the drawing's own + {s.train_azimuths - 1} random of the split",
                          "score": f"every {int(self.opts.get('azimuth_step') or s.azimuth_step)}"
                                   "-th azimuth of the split"},
