@@ -288,7 +288,8 @@ class ViewMatch(Baseline):
 
         with torch_context(self.device, threads_of(self.settings)):
             scores = self._score(pairs, None)
-        self.net.cpu()
+        if self.device != "cpu":  # (a no-op .cpu() still walks every tensor: ~2 ms a call)
+            self.net.cpu()
         return scores
 
     def azimuth_logits(self, pairs: PairSet, step: int | None = None):
@@ -301,7 +302,8 @@ class ViewMatch(Baseline):
         and each drawing encoded once, clouds in chunks of states."""
         import torch
 
-        net = self.net.to(self.device).eval()
+        net = self.net if self.device == "cpu" else self.net.to(self.device)
+        net.eval()
         data = pairs.data
         azim = self.scoring_azimuths(data, pairs.split)
         if step is not None:

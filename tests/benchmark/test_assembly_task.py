@@ -114,6 +114,23 @@ def test_bench_env_command(capsys):
     assert row["steps"] == 4 and row["actions"] == 26 and figures["env_step_ms_median"] > 0
 
 
+
+def test_bench_env_learned2d_reward_options(capsys):
+    code = main(["bench-env", "--furniture", "chair_bernhard_0146", "--episodes", "2",
+                 "--n-points", "64", "--assets", str(ASSETS), "--json", "--reward", "learned2d",
+                 "--reward-model", "random", "--reward-option", "unknown=1"])
+    assert code == 2 and "takes no option 'unknown'" in capsys.readouterr().err
+    code = main(["bench-env", "--furniture", "chair_bernhard_0146", "--episodes", "2",
+                 "--n-points", "64", "--assets", str(ASSETS), "--json", "--reward", "learned2d",
+                 "--reward-model", "random"])
+    assert code == 0
+    figures = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert figures["env_reward_kwargs"] == {"model": "random"}
+    code = main(["bench-env", "--furniture", "chair_bernhard_0146", "--episodes", "1",
+                 "--assets", str(ASSETS), "--reward-checkpoint", "x.pt"])
+    assert code == 2 and "apply to --reward learned2d" in capsys.readouterr().err
+
+
 @pytest.mark.slow
 def test_ppo_smoke_trains_and_acts(tmp_path):
     rec = assembly_tasks.run_one("assembly-thesis", "ppo-oracle3d", 0, SMOKE, "cpu",
