@@ -24,6 +24,8 @@ from builder.geometry import rng_for, stable_seed
 
 CHECKPOINT_FORMAT = "assembly2d-viewmatch"
 CHECKPOINT_VERSION = 1
+#: States whose clouds one scoring pass reads at once (~50 MB of points and normals).
+PREFETCH = 1024
 
 
 @dataclass(frozen=True)
@@ -328,11 +330,17 @@ class ViewMatch(Baseline):
                 self._drawings(data, view_ids[i : i + 256])).to(self.device))
                 for i in range(0, len(view_ids), 256)])
             chunks = range(0, len(state_ids), chunk)
+            block: tuple = (-1, None, None)  # clouds read PREFETCH states at a time
             for c0 in track(chunks, f"{self.name} ({label or pairs.task})", len(chunks)):
                 ids = state_ids[c0 : c0 + chunk]
-                p, q = data.clouds(ids, normals=True)
-                p = torch.from_numpy(np.asarray(p, np.float32)).to(self.device)
-                q = torch.from_numpy(np.asarray(q, np.float32)).to(self.device)
+                b0 = c0 - c0 % (PREFETCH // chunk * chunk)
+                if block[0] != b0:  # a reader call reads whole shards: few, large calls
+                    bp, bq = data.clouds(state_ids[b0 : b0 + PREFETCH // chunk * chunk],
+                                         normals=True)
+                    block = (b0, torch.from_numpy(np.asarray(bp, np.float32)),
+                             torch.from_numpy(np.asarray(bq, np.float32)))
+                p = block[1][c0 - b0 : c0 - b0 + len(ids)].to(self.device)
+                q = block[2][c0 - b0 : c0 - b0 + len(ids)].to(self.device)
                 x = splat.splat(p, q, np.broadcast_to(azim, (len(ids), a)))
                 pm = net.projection(x.flatten(0, 1))
                 pm = pm.reshape(len(ids), a, *pm.shape[1:])
