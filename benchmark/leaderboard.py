@@ -8,6 +8,9 @@ tables, ROC curves, confusion matrices, training cost and curves of baselines th
 train (with their per-class accuracies next to the thesis' figures), and sample
 drawing/point-cloud pairs with every baseline's score (pictures need the dataset;
 ``--data``).
+
+(Over 600 lines: one output, the leaderboard, in four formats that share its rows and
+sections; the HTML figures are the bulk.)
 """
 
 from __future__ import annotations

@@ -23,6 +23,9 @@ How a view is drawn (:meth:`LineRenderer.render`):
 
 The camera is :class:`builder.camera.Camera` (the view protocol); the scene is in
 the furniture's normalized frame (:attr:`Furniture.normalization`).
+
+(Over 600 lines: one algorithm, the hidden-line renderer, with its per-part edge
+preparation that the difficulty measures and the ceiling baseline reuse.)
 """
 
 from __future__ import annotations

@@ -10,6 +10,9 @@ new absolute poses whose relative poses recur).
 
 Attaching part B to placed part A through sites ``s_a`` (on A) and ``s_b`` (on B) at
 angle ``theta`` about the site's up axis puts B at ``pose_A @ S_a @ Rz(theta) @ inv(S_b)``.
+
+(Over 600 lines: one concept, the physics of attaching, and its memoized variant, which
+must answer exactly as the plain one; keeping them together keeps that visible.)
 """
 
 from __future__ import annotations
