@@ -520,10 +520,6 @@ def finalize(cfg: VersionConfig, root: Path, records: list[dict]) -> dict:
             file=sys.stderr,
         )
     pairs = make_pairs(cfg, ok, root)
-    _write_table(root, "furniture", sorted(furniture_rows, key=lambda x: x["furniture_id"]))
-    _write_table(root, "states", sorted(state_rows, key=lambda x: x["state_id"]))
-    _write_table(root, "views", sorted(view_rows, key=lambda x: x["view_id"]))
-    _write_table(root, "pairs", pairs)
 
     splits = {}
     for split in schema.SPLITS:

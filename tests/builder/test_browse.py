@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from builder import browse
+from builder import browse, schema
 from builder.cli import main
 from tests.builder.chromium import Browser, chromium_binary
 
@@ -87,7 +87,7 @@ def _cloud(path: Path) -> np.ndarray:
 
 # --------------------------------------------------------------------- the files
 def test_every_link_resolves_and_every_furniture_has_a_page(site, dataset):
-    furniture = pd.read_parquet(dataset / "tables" / "furniture.parquet")
+    furniture = schema.read_table(dataset, "furniture").to_pandas()
     pages = [site / "index.html"] + [
         site / "f" / fid / "index.html" for fid in furniture["furniture_id"]
     ]
@@ -106,7 +106,7 @@ def test_every_link_resolves_and_every_furniture_has_a_page(site, dataset):
 
 
 def test_drawn_states_have_a_drawing_and_their_own_cloud(site, dataset):
-    states = pd.read_parquet(dataset / "tables" / "states.parquet")
+    states = schema.read_table(dataset, "states").to_pandas()
     fid = sorted(states["furniture_id"])[0]
     page = _parse(site / "f" / fid / "index.html")
     records = json.loads(page.json["states-data"])
@@ -124,10 +124,10 @@ def test_drawn_states_have_a_drawing_and_their_own_cloud(site, dataset):
 
 
 def test_assembly_order_is_the_mcap_sequence(site, dataset):
-    fid = sorted(pd.read_parquet(dataset / "tables" / "furniture.parquet")["furniture_id"])[0]
+    fid = sorted(schema.read_table(dataset, "furniture").to_pandas()["furniture_id"])[0]
     steps = browse.assembly_order(dataset, fid)
     n_parts = int(
-        pd.read_parquet(dataset / "tables" / "furniture.parquet")
+        schema.read_table(dataset, "furniture").to_pandas()
         .set_index("furniture_id")
         .loc[fid, "n_parts"]
     )

@@ -342,11 +342,17 @@ def test_sigkill_during_units_then_resume(tmp_path, mark, clean, seed):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", [3, 6, 7])  # croissant.json, tables/pairs.parquet, MANIFEST
-def test_sigkill_during_finalize_then_resume(tmp_path, mark, clean, seed):
-    """Kill as soon as a drawn file of the final step appears (plus up to 10 ms)."""
+@pytest.mark.parametrize("seed, target", [
+    (3, "croissant.json"), (6, "tables/pairs/test.parquet"), (7, "dataset_info.json"),
+])
+def test_sigkill_during_finalize_then_resume(tmp_path, mark, clean, seed, target):
+    """Kill as soon as a file of the final step appears (plus a drawn delay up to 10 ms).
+
+    Files written early enough in the final step that the kill lands before it ends (the
+    MANIFEST is the last file and ``.build`` goes right after it: killing there races).
+    """
+    assert target in layout.FINAL_FILES
     rng = np.random.default_rng(seed)
-    target = layout.FINAL_FILES[int(rng.integers(0, len(layout.FINAL_FILES)))]
     delay = float(rng.uniform(0.0, 0.01))
     out = tmp_path / "out"
     root = out / "assembly2d" / TAG
