@@ -142,6 +142,20 @@ def load_state_dict(path: str | Path, what: str) -> dict:
     return state
 
 
+def load_checkpoint(path: str | Path, fmt: str, version: int, key: str, what: str) -> dict:
+    """A baseline's checkpoint (``--checkpoint``): format name and version checked.
+
+    ``key`` must be in it (the weights' entry); ``what`` names the baseline in errors.
+    """
+    blob = load_state_dict(path, "--checkpoint")
+    if blob.get("format") != fmt or key not in blob:
+        raise ConfigError(f"--checkpoint {path}: not {what} checkpoint")
+    if blob.get("format_version") != version:
+        raise ConfigError(f"--checkpoint {path}: format version {blob.get('format_version')}"
+                          f", this code reads {version}")
+    return blob
+
+
 def resnet18(weights: str | Path | None = None) -> nn.Module:
     """torchvision ResNet18 without its classifier: ``(b, 3, s, s)`` -> ``(b, 512)``.
 

@@ -329,12 +329,8 @@ class AssembleRL2D(Baseline):
         # lazy: torch is heavy; only code that builds a model imports it
         from baselines.assemblerl2d import training
 
-        blob = models.load_state_dict(path, "--checkpoint")
-        if blob.get("format") != CHECKPOINT_FORMAT or "models" not in blob:
-            raise ConfigError(f"--checkpoint {path}: not an assemblerl2d checkpoint")
-        if blob.get("format_version") != CHECKPOINT_VERSION:
-            raise ConfigError(f"--checkpoint {path}: format version {blob.get('format_version')}"
-                              f", this code reads {CHECKPOINT_VERSION}")
+        blob = models.load_checkpoint(path, CHECKPOINT_FORMAT, CHECKPOINT_VERSION, "models",
+                                      "an assemblerl2d")
         if blob.get("baseline") != self.name:
             raise ConfigError(
                 f"--checkpoint {path}: trained as {blob.get('baseline')!r}, not {self.name!r} "

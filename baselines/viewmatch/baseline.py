@@ -446,12 +446,8 @@ class ViewMatch(Baseline):
         # lazy: torch is heavy; only code that builds a model imports it
         from baselines import models
 
-        blob = models.load_state_dict(path, "--checkpoint")
-        if blob.get("format") != CHECKPOINT_FORMAT or "model" not in blob:
-            raise ConfigError(f"--checkpoint {path}: not a viewmatch checkpoint")
-        if blob.get("format_version") != CHECKPOINT_VERSION:
-            raise ConfigError(f"--checkpoint {path}: format version {blob.get('format_version')}"
-                              f", this code reads {CHECKPOINT_VERSION}")
+        blob = models.load_checkpoint(path, CHECKPOINT_FORMAT, CHECKPOINT_VERSION, "model",
+                                      "a viewmatch")
         if check_seed and blob.get("seed") != self.seed:
             raise ConfigError(f"--checkpoint {path}: trained with seed {blob.get('seed')}; "
                               f"run with --seeds {blob.get('seed')}")
