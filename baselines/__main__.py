@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from builder.errors import run_cli
+
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m baselines", description=__doc__)
@@ -28,8 +30,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
-    from builder.errors import run_cli
 
     args = build_parser().parse_args(argv)
     if args.command == "bench":

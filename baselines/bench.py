@@ -35,6 +35,9 @@ from pathlib import Path
 
 import numpy as np
 
+from builder.errors import ConfigError
+from builder.geometry import rng_for
+
 #: Point encoders by baseline family, for ``--encoder``.
 ENCODERS = ("ppfnet", "pointnet2")
 
@@ -90,9 +93,6 @@ def dataset_inputs(root: str | Path, settings, n_pairs: int = 2048):
     # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from benchmark.runner import cap_pairs
 
-    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
-    from builder.geometry import rng_for
-
     data = BenchmarkData(root)
     pairs = get_task("conformity").pairs(data, "train")
     return load_inputs(cap_pairs(pairs, n_pairs, rng_for("baselines-bench")), settings,
@@ -113,9 +113,6 @@ def run(*, budget: str = "cpu", encoder: str = "ppfnet", rounds: int = 7, steps:
 
     # lazy: torch is heavy; only code that builds a model imports it
     from baselines.assemblerl2d import training as T
-
-    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
-    from builder.errors import ConfigError
 
     if encoder not in ENCODERS:
         raise ConfigError(f"--encoder {encoder!r}: expected one of {', '.join(ENCODERS)}")

@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 
 from builder import cliargs
-from builder.errors import AssetError, ConfigError, run_cli
+from builder.errors import AssetError, ConfigError, DatasetError, run_cli
 
 log = logging.getLogger(__name__)
 
@@ -291,9 +291,6 @@ def _cmd_leaderboard(args) -> int:
 
     # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from benchmark.results import load_results
-
-    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
-    from builder.errors import DatasetError
 
     records = load_results(args.results)
     if args.out is not None:

@@ -380,7 +380,6 @@ class Learned2D(RewardProvider):
     def _pairs(self, state_ids: list[str]):
         """A pair set of the goal drawing with each state's cloud, in the given order."""
 
-
         f, n = self.furniture, len(state_ids)
         frame = pd.DataFrame({
             "pair_id": [f"{k:06d}" for k in range(n)],  # keeps the states' order

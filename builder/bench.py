@@ -10,13 +10,18 @@ from __future__ import annotations
 
 import json
 import os
+import resource
+import shutil
+import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
 
+from builder.geometry import rng_for
 from builder.versions import V1_SPLITS
 
 #: The 16 furniture of dataset version 1.0.0 (docs/design.md, "Versions").
@@ -148,9 +153,6 @@ def bench_points(furniture: Sequence, progress: Callable[[str], None] | None = N
     from builder import pointcloud
 
     # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
-    from builder.geometry import rng_for
-
-    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from builder.states import correct_state
 
     times = []
@@ -182,17 +184,6 @@ def bench_build(
     Peak memory is the largest resident set of the build and its workers
     (``RUSAGE_CHILDREN``); the dataset goes to a temporary folder, removed after.
     """
-    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
-    import resource
-
-    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
-    import shutil
-
-    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
-    import subprocess
-
-    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
-    import tempfile
 
     out = Path(tempfile.mkdtemp(prefix="assembly2d-bench-"))
     cmd = [
@@ -237,8 +228,6 @@ def bench_build(
 
 def _scaling_child(n_parts: int) -> None:
     """In a fresh process: enumerate one pegboard, print one JSON line of figures."""
-    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
-    import resource
 
     # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from builder import proximity, synthetic, versions
@@ -281,8 +270,6 @@ def bench_scaling(
     Returns ``scaling_per_parts`` (parts -> seconds, peak_rss_mb, growth_mb,
     options, found, kept, exhaustive, bounded_by).
     """
-    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
-    import subprocess
 
     root = str(Path(__file__).resolve().parent.parent)
     env = {**os.environ, "OMP_NUM_THREADS": "1",

@@ -158,7 +158,6 @@ def assembly_order(root: Path, furniture_id: str, clouds: bool = False) -> list[
     # lazy: only MCAP output needs it
     from mcap.reader import make_reader
 
-
     steps, points = [], {}
     topics = ["/assembly/step", "/assembly/pointcloud"] if clouds else ["/assembly/step"]
     try:
@@ -191,7 +190,6 @@ class UsdScenes:
     def __init__(self, root: Path, furniture_id: str):
         # lazy: usd-core is heavy; only USD output needs it
         from pxr import Sdf
-
 
         self.furniture_id = furniture_id
         folder = root / "usd" / furniture_id

@@ -13,7 +13,7 @@ import logging
 import sys
 
 from builder import cliargs
-from builder.errors import run_cli
+from builder.errors import ConfigError, UnknownNameError, run_cli
 from builder.loading import load_furniture
 
 log = logging.getLogger(__name__)
@@ -110,9 +110,6 @@ def _find_state(furniture, state_id: str):
     from builder import versions
 
     # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
-    from builder.errors import UnknownNameError
-
-    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from builder.states import enumerate_states
 
     states = enumerate_states(furniture, versions.resolve(1).enumeration).states
@@ -155,8 +152,6 @@ def _cmd_sheet(args) -> int:
         print(args.out)
         return 0
     if not args.furniture:
-        # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
-        from builder.errors import ConfigError
 
         raise ConfigError("sheet needs a FURNITURE_ID or --class CLASS")
     f = load_furniture(args.furniture, args.assets)
@@ -185,8 +180,6 @@ def _cmd_bench(args) -> int:
     stages = [s.strip() for s in args.stages.split(",") if s.strip()]
     unknown = [s for s in stages if s not in bench.STAGES]
     if unknown:
-        # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
-        from builder.errors import UnknownNameError
 
         raise UnknownNameError("bench stage", unknown[0], bench.STAGES)
     if set(stages) <= {"scaling", "build"} and not args.furniture:
@@ -373,8 +366,6 @@ def _cmd_build(args) -> int:
         known = {f.id: f for f in cfg.furniture}
         chosen = list(cfg.furniture)
         if args.furniture:
-            # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
-            from builder.errors import UnknownNameError
 
             for fid in args.furniture:
                 if fid not in known:

@@ -162,7 +162,6 @@ def export(data: str | os.PathLike, out: str | os.PathLike, progress: bool = Tru
         ``out`` exists and is not empty.
     """
 
-
     data, out = Path(data), Path(out)
     info_path = data / "dataset_info.json"
     if not info_path.is_file():

@@ -68,7 +68,6 @@ class _ViewDrawings:
 
     def get(self, path: str):
 
-
         if path not in self._memo:
             img = cv2.imread(str(self.root / path), cv2.IMREAD_GRAYSCALE)
             if img is None:

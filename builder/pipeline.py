@@ -397,7 +397,6 @@ def _execute(args: list[tuple], executor: str, workers: int, address: str | None
                 yield _unit_or_error(*a)
             return
 
-
         # spawn: no forked Embree/open3d state; workers die with this process (SIGKILL included)
         with cf.ProcessPoolExecutor(
             workers,

@@ -186,7 +186,6 @@ def read_table(root: str | os.PathLike, name: str) -> pa.Table:
         The table is missing or unreadable.
     """
 
-
     paths = table_paths(root, name)
     if not paths:
         raise DatasetError(f"{Path(root) / 'tables' / name}: missing table")

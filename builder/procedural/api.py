@@ -109,7 +109,6 @@ def max_penetration(f: Furniture, count: int = 2048) -> tuple[float, tuple[int, 
     # lazy: trimesh is slow to import; only mesh work needs it
     import trimesh
 
-
     queries = [SurfaceQuery(p.vertices, p.faces) for p in f.parts]
     pts = []
     for p in f.parts:
