@@ -82,7 +82,7 @@ def best_line_f1(stack_lines: np.ndarray, stack_dist: np.ndarray, drawing: diffi
     """
     n_state = stack_lines.reshape(len(stack_lines), -1).sum(axis=1)
     n_draw = int(drawing.lines.sum())
-    near = drawing.dist <= tol
+    near = drawing.within(tol)
     hit_p = (stack_lines & near[None]).reshape(len(stack_lines), -1).sum(axis=1)
     precision = np.divide(hit_p, n_state, out=np.zeros(len(n_state)), where=n_state > 0)
     recall = (stack_dist[:, drawing.lines] <= tol).mean(axis=1) if n_draw else np.zeros(
@@ -118,7 +118,8 @@ class RenderCompare(Baseline):
             prepared, norm = scenes.parts(row["furniture_id"], row["usd_path"])
             poses = scenes.poses(row["usd_path"], row["usd_prim"])
             renderer = render.LineRenderer.posed(
-                prepared, {k: norm @ p for k, p in poses.items()}, sid)
+                prepared, {k: norm @ p for k, p in poses.items()}, sid,
+                merge_faces=difficulty.MERGE_FACES)
             lines = np.stack([difficulty.line_mask(renderer.render(c)) for c in cams])
             dist = np.stack([difficulty.distance_to_lines(m) for m in lines])
             for j in np.flatnonzero(inverse == i):

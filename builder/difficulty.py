@@ -46,6 +46,14 @@ CHEAP_RES = 64
 #: subtle threshold minus this (the cheap mask is only an estimate of the drawing's).
 CHEAP_SLACK = 0.04
 
+#: Where speed is all that matters (the ceiling baseline; versions from 1.2.0 / 2.2.0 via
+#: ``VersionConfig.render_merge_faces``): states of at most this many triangles are drawn
+#: from one Embree scene of the posed triangles, larger ones from per-part scenes
+#: (:meth:`builder.render.LineRenderer.posed`). Measured: 4.4 -> 2.5 ms a drawing for
+#: 130-230 triangle generated furniture, slower than per-part past ~5,000 (a 9,130
+#: triangle chair: 10.9 -> 18.0 ms).
+MERGE_FACES = 4096
+
 _CLOSE = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))
 
 
@@ -80,18 +88,89 @@ def distance_to_lines(lines: np.ndarray) -> np.ndarray:
     return cv2.distanceTransform((~lines).astype(np.uint8), cv2.DIST_L2, 3)
 
 
-@dataclass
-class Drawing:
-    """A drawing's masks, computed once: ``lines``, ``outline`` (bool) and ``dist``."""
+#: The pixel offsets :func:`distance_to_lines` puts within :data:`TOL_PX` (its 3x3
+#: chamfer metric: 0.955 a step, 1.3693 a diagonal): the L1 ball of radius 2.
+_NEAR_KERNEL = np.array(
+    [[0, 0, 1, 0, 0], [0, 1, 1, 1, 0], [1, 1, 1, 1, 1], [0, 1, 1, 1, 0], [0, 0, 1, 0, 0]],
+    dtype=np.uint8,
+)
 
-    lines: np.ndarray
-    outline: np.ndarray
-    dist: np.ndarray
+
+def near_lines(lines: np.ndarray) -> np.ndarray:
+    """``(s, s) bool``: pixels within :data:`TOL_PX` of a line, ``distance_to_lines(lines)
+    <= TOL_PX`` exactly, by one dilation (13x faster than the transform)."""
+    return cv2.dilate(np.ascontiguousarray(lines, dtype=np.uint8), _NEAR_KERNEL) > 0
+
+
+class Drawing:
+    """A drawing's masks, computed once: ``lines``, ``outline``, ``near`` (bool; pixels
+    within :data:`TOL_PX` of a line) and, when asked for, ``dist``."""
+
+    __slots__ = ("lines", "outline", "near", "_dist")
+
+    def __init__(self, lines: np.ndarray, outline: np.ndarray, near: np.ndarray | None = None):
+        self.lines, self.outline = lines, outline
+        self.near = near_lines(lines) if near is None else near
+        self._dist = None
+
+    @property
+    def dist(self) -> np.ndarray:
+        """``(s, s) float32``: :func:`distance_to_lines` of the lines (computed on first use)."""
+        if self._dist is None:
+            self._dist = distance_to_lines(self.lines)
+        return self._dist
 
     @classmethod
     def of(cls, image: np.ndarray) -> Drawing:
-        lines = line_mask(image)
-        return cls(lines, outline_mask(image), distance_to_lines(lines))
+        return cls(line_mask(image), outline_mask(image))
+
+    def within(self, tol: float) -> np.ndarray:
+        """``(s, s) bool``: pixels within ``tol`` px of a line."""
+        return self.near if tol == TOL_PX else self.dist <= tol
+
+
+@dataclass(frozen=True)
+class PackedDrawing:
+    """A drawing's masks bit-packed, for comparisons held by the thousand.
+
+    ``lines``, ``outline`` and ``near`` (pixels within :data:`TOL_PX` of a line) are
+    ``(s * s / 8,) uint8`` (:func:`numpy.packbits`): 24 kB a 256 px drawing instead of
+    :class:`Drawing`'s 384 kB. :func:`compare_packed` gives :func:`compare`'s floats
+    exactly (the same integer counts, the same divisions).
+    """
+
+    lines: np.ndarray
+    outline: np.ndarray
+    near: np.ndarray
+    n_lines: int
+
+    @classmethod
+    def of(cls, drawing: np.ndarray | Drawing) -> PackedDrawing:
+        d = drawing if isinstance(drawing, Drawing) else Drawing.of(drawing)
+        return cls(
+            np.packbits(d.lines, axis=None), np.packbits(d.outline, axis=None),
+            np.packbits(d.near, axis=None), int(np.count_nonzero(d.lines)),
+        )
+
+
+def _count(bits: np.ndarray) -> int:
+    return int(np.bitwise_count(bits).sum(dtype=np.int64))
+
+
+def compare_packed(negative: PackedDrawing, positive: PackedDrawing) -> tuple[float, float]:
+    """``(outline_iou, line_f1)`` of two packed drawings: :func:`compare` at :data:`TOL_PX`."""
+    a, b = negative, positive
+    union = _count(a.outline | b.outline)
+    o = _count(a.outline & b.outline) / union if union else 1.0
+    na, nb = a.n_lines, b.n_lines
+    if na == 0 and nb == 0:
+        return float(o), 1.0
+    if na == 0 or nb == 0:
+        return float(o), 0.0
+    precision = _count(a.lines & b.near) / na
+    recall = _count(b.lines & a.near) / nb
+    f1 = 0.0 if precision + recall == 0 else 2 * precision * recall / (precision + recall)
+    return float(o), float(f1)
 
 
 def line_f1_masks(a: Drawing, b: Drawing, tol: float = TOL_PX) -> float:
@@ -101,8 +180,8 @@ def line_f1_masks(a: Drawing, b: Drawing, tol: float = TOL_PX) -> float:
         return 1.0
     if na == 0 or nb == 0:
         return 0.0
-    precision = float((b.dist[a.lines] <= tol).mean())
-    recall = float((a.dist[b.lines] <= tol).mean())
+    precision = float(b.within(tol)[a.lines].mean())
+    recall = float(a.within(tol)[b.lines].mean())
     return 0.0 if precision + recall == 0 else 2 * precision * recall / (precision + recall)
 
 
@@ -163,10 +242,11 @@ class StateDrawer:
     a state then costs an Embree scene build and its views.
     """
 
-    def __init__(self, furniture, size: int = camera.SIZE):
+    def __init__(self, furniture, size: int = camera.SIZE, merge_faces: int = 0):
 
         self.f = furniture
         self.size = int(size)
+        self.merge_faces = int(merge_faces)
         self._render = render
         self._prepared = render.LineRenderer.prepare(
             [(p.vertices, p.faces) for p in furniture.parts], furniture.id
@@ -185,7 +265,9 @@ class StateDrawer:
 
     def renderer(self, poses: dict):
         """A :class:`~builder.render.LineRenderer` of the state (part index -> pose)."""
-        return self._render.LineRenderer.posed(self._prepared, self._transforms(poses), self.f.id)
+        return self._render.LineRenderer.posed(
+            self._prepared, self._transforms(poses), self.f.id, merge_faces=self.merge_faces
+        )
 
     def cheap_outline(self, poses: dict, azimuth: float, res: int = CHEAP_RES) -> np.ndarray:
         """``(res, res) bool``: the union of the parts' projected convex hulls, filled.

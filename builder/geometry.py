@@ -103,10 +103,12 @@ def invert(p: np.ndarray) -> np.ndarray:
     -------
     inv : (4, 4) float64
     """
-    out = np.eye(4)
+    # not np.eye: this runs ~50,000 times a furniture in the enumeration
+    out = np.empty((4, 4))
     r = p[:3, :3]
     out[:3, :3] = r.T
     out[:3, 3] = -r.T @ p[:3, 3]
+    out[3] = (0.0, 0.0, 0.0, 1.0)
     return out
 
 

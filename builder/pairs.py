@@ -60,11 +60,24 @@ def n_other_furniture(cfg: VersionConfig, spec: FurnitureSpec) -> int:
 
 
 class _ViewDrawings:
-    """Views of the built dataset as :class:`builder.difficulty.Drawing` (read once)."""
+    """Views of the built dataset as :class:`builder.difficulty.PackedDrawing` (read once)."""
 
     def __init__(self, root: Path):
         self.root = root
         self._memo: dict[str, object] = {}
+        self._chamfer: dict[tuple[str, str], float | None] = {}
+
+    def chamfer(self, other: dict, drawn: str, ref_cloud: list | None) -> float | None:
+        """Chamfer of ``other``'s complete cloud against ``ref_cloud`` (furniture
+        ``drawn``'s), once per pair of furniture: other furniture repeat."""
+        key = (other["furniture_id"], drawn)
+        if key not in self._chamfer:
+            oc = (other.get("difficulty") or {}).get("chamfer_cloud")
+            self._chamfer[key] = (
+                difficulty.chamfer(np.asarray(oc), np.asarray(ref_cloud))
+                if oc and ref_cloud else None
+            )
+        return self._chamfer[key]
 
     def get(self, path: str):
 
@@ -72,7 +85,8 @@ class _ViewDrawings:
             img = cv2.imread(str(self.root / path), cv2.IMREAD_GRAYSCALE)
             if img is None:
                 raise DatasetError(f"{self.root / path}: unreadable view")
-            self._memo[path] = difficulty.Drawing.of(img)
+            # packed: a version-2 build compares ~25,000 views (384 kB each unpacked)
+            self._memo[path] = difficulty.PackedDrawing.of(img)
         return self._memo[path]
 
 
@@ -137,7 +151,7 @@ def make_pairs(cfg: VersionConfig, records: list[dict], root: Path | None = None
                 elif kind != "other_furniture":
                     d = measured.get(f"{s['state_id']}|{v['view_id']}")
                 else:
-                    d = _other_difficulty(drawings, rec, view_at, v, ref_cloud)
+                    d = _other_difficulty(drawings, rec, view_at, v, fid, ref_cloud)
                 diff.append(d)
             mined = (r.get("difficulty") or {}).get("mined", []) if tiers is not None else []
             by_id = {s["state_id"]: s for s in r["states"]}
@@ -197,7 +211,9 @@ def make_pairs(cfg: VersionConfig, records: list[dict], root: Path | None = None
     return sorted(pairs, key=lambda p: p["pair_id"])
 
 
-def _other_difficulty(drawings, other: dict, view_at: dict, view: dict, ref_cloud) -> list | None:
+def _other_difficulty(
+    drawings, other: dict, view_at: dict, view: dict, drawn: str, ref_cloud
+) -> list | None:
     """``[outline_iou, line_f1, chamfer]`` of another furniture's complete state at
     ``view``'s azimuth (its own view there), or ``None`` if it has no view there."""
 
@@ -206,10 +222,8 @@ def _other_difficulty(drawings, other: dict, view_at: dict, view: dict, ref_clou
     ov = view_at[other["furniture_id"]].get(view["azimuth"])
     if ov is None:
         return None
-    o, lf = difficulty.compare(drawings.get(ov["path"]), drawings.get(view["path"]))
-    oc = (other.get("difficulty") or {}).get("chamfer_cloud")
-    c = difficulty.chamfer(np.asarray(oc), np.asarray(ref_cloud)) if oc and ref_cloud else None
-    return [o, lf, c]
+    o, lf = difficulty.compare_packed(drawings.get(ov["path"]), drawings.get(view["path"]))
+    return [o, lf, drawings.chamfer(other, drawn, ref_cloud)]
 
 
 def _split_quota(k: int, sizes: dict[str, int]) -> dict[str, int]:

@@ -126,7 +126,9 @@ def run_unit(spec: FurnitureSpec, shard: str, cfg: VersionConfig, root: str, ass
         img = renderer.render(camera.Camera(az, size=cfg.view_size))
         png = render.encode_png(img)
         rel = f"views/{spec.split}/{f.cls}/{f.id}/{az:03d}.png"
-        atomic_write_bytes(root / rel, png)
+        # no fsync per drawing (~25,000 in version 2): a resumed build re-hashes every
+        # file of a completion record (_record_ok), so one lost in a crash is rebuilt
+        atomic_write_bytes(root / rel, png, sync=False)
         files.append(root / rel)
         views.append({"view_id": f"{f.id}-az{az:03d}", "azimuth": az, "path": rel})
         images.append(img)
@@ -574,10 +576,12 @@ def finalize(cfg: VersionConfig, root: Path, records: list[dict]) -> dict:
     _write_table(root, "pairs", pairs)
     atomic_write_text(root / "dataset_info.json", json.dumps(info, indent=1, sort_keys=True) + "\n")
     atomic_write_text(root / "README.md", card_text)
-    croissant.write_croissant(
-        info, _hashes(root, exclude=("croissant.json",)), root / "croissant.json", card_text
-    )
-    write_manifest(root)
+    # the units' files were hashed when written (and again when a resumed build reused
+    # them): hash only what this step wrote
+    known = {rel: digest for r in ok for rel, digest in r["files"].items()}
+    digests = _hashes(root, exclude=("croissant.json",), known=known)
+    croissant.write_croissant(info, digests, root / "croissant.json", card_text)
+    write_manifest(root, known={**known, **digests})
     return info
 
 
@@ -608,19 +612,28 @@ def _dataset_files(root: Path) -> list[Path]:
     return sorted(out, key=lambda p: p.relative_to(root).as_posix())
 
 
-def _hashes(root: Path, exclude: tuple[str, ...] = ()) -> dict[str, str]:
-    return {
-        p.relative_to(root).as_posix(): sha256_file(p)
-        for p in _dataset_files(root)
-        if p.relative_to(root).as_posix() not in exclude and not p.name.startswith(TMP_PREFIX)
-    }
+def _hashes(
+    root: Path, exclude: tuple[str, ...] = (), known: dict[str, str] | None = None
+) -> dict[str, str]:
+    """``relative path -> sha256`` of the dataset's files; ``known`` digests are taken as
+    they are (files this build hashed when it wrote them)."""
+    known = known or {}
+    out = {}
+    for p in _dataset_files(root):
+        rel = p.relative_to(root).as_posix()
+        if rel in exclude or p.name.startswith(TMP_PREFIX):
+            continue
+        out[rel] = known.get(rel) or sha256_file(p)
+    return out
 
 
-def write_manifest(root: Path) -> None:
+def write_manifest(root: Path, known: dict[str, str] | None = None) -> None:
     for p in _dataset_files(root):
         if p.name.startswith(TMP_PREFIX):  # leftovers of a killed write
             p.unlink()
-    lines = [f"{digest}  {rel}\n" for rel, digest in _hashes(root).items()]
+    # croissant.json is written after the digests it lists: always hashed here
+    known = {k: v for k, v in (known or {}).items() if k != "croissant.json"}
+    lines = [f"{digest}  {rel}\n" for rel, digest in _hashes(root, known=known).items()]
     atomic_write_text(root / "MANIFEST", "".join(lines))
 
 

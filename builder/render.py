@@ -257,13 +257,19 @@ class LineRenderer:
     @classmethod
     def posed(
         cls, prepared: Sequence, transforms: Mapping[int, np.ndarray], name: str = "scene",
-        **style,
+        merge_faces: int = 0, **style,
     ) -> LineRenderer:
         """The scene of prepared parts moved by ``transforms`` (part index -> (4, 4) float64).
 
         Draws what ``LineRenderer([(T @ v, f) for each part])`` draws, without redoing
         each part's mesh cleaning and edge analysis: a state of a furniture costs an
         Embree scene build instead of a full construction.
+
+        ``merge_faces``: a scene of at most this many triangles gets one Embree scene of
+        the posed triangles (cheap to build for low-poly parts, one query per ray batch);
+        a larger one, or any with 0, queries each part's scene in its own frame (built
+        once per part, shared by every state). The two agree up to float32 rounding of
+        grazing rays, so a dataset version fixes the value.
         """
         self = cls.__new__(cls)
         try:
@@ -288,8 +294,11 @@ class LineRenderer:
         static = getattr(prepared, "static", None)
         if static is not None and key not in static:
             static[key] = self._static(parts)
-        self._setup(parts, scene=False, static=static[key] if static is not None else None)
-        if self.n_faces:
+        st = static[key] if static is not None else None
+        n_faces = (st or {}).get("n_faces", sum(len(p[1]) for p in parts))
+        merged = 0 < n_faces <= merge_faces
+        self._setup(parts, scene=merged, static=st)
+        if self.n_faces and not merged:
             # one Embree scene per part in its own frame, built once per part and shared by
             # every state: a ray is occluded when any placed part occludes it. Building a
             # scene costs ~1.7 us per triangle, more than the extra queries.

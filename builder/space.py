@@ -42,6 +42,8 @@ ANGLES_90 = (0.0, 90.0, 180.0, 270.0)
 #: Site index of an attach along a weld pair that has no mating connectors.
 WELD = -1
 _FLIP = np.diag([1.0, -1.0, -1.0, 1.0])  # Rx(180): a frame whose up axis points the other way
+#: Samples tried first when testing two placements for equality (see same_pose).
+_FEW = 32
 
 
 class AssemblySpace:
@@ -82,6 +84,9 @@ class AssemblySpace:
         self._pose_ids: dict = {}
         self._options: dict = {}
         self._attach: dict = {}
+        self._rel: dict = {}
+        self._shrunk: dict = {}
+        self._corners: dict = {}
         self._partners: dict[int, list[int]] = {}
         self._snap: dict = {}
         self._spheres: dict = {}
@@ -133,6 +138,17 @@ class AssemblySpace:
             self.queries[rep].distance(geometry.transform_points(rel, self.samples[rep])).max()
         )
 
+    def same_pose(self, g: int, rep_pose_a: np.ndarray, rep_pose_b: np.ndarray) -> bool:
+        """``deviation(g, a, b) <= same_tol``, first on a few samples: a max over some
+        already past the tolerance decides (most near-signature candidates differ)."""
+        rep = self.rep_of[g]
+        rel = geometry.invert(rep_pose_b) @ rep_pose_a
+        pts = geometry.transform_points(rel, self.samples[rep])
+        q = self.queries[rep]
+        if len(pts) > 4 * _FEW and float(q.distance(pts[:_FEW]).max()) > self.same_tol:
+            return False
+        return float(q.distance(pts).max()) <= self.same_tol
+
     def _signature(self, g: int, rep_pose: np.ndarray) -> np.ndarray:
         """``(12,)``: world centroid and second-moment matrix of the rep at a pose.
 
@@ -164,7 +180,7 @@ class AssemblySpace:
         d_m = np.linalg.norm(sigs[:, 3:] - sig[3:], axis=1)
         near = np.flatnonzero((d_c <= self.same_tol) & (d_m <= 3.0 * self.same_tol * sigma))
         for k in near:
-            if self.deviation(g, rep_pose, self.placements[g][k]) <= self.same_tol:
+            if self.same_pose(g, rep_pose, self.placements[g][k]):
                 return int(k)
         self.placements[g].append(rep_pose)
         self.sigs[g] = np.vstack([sigs, sig])
@@ -213,14 +229,38 @@ class AssemblySpace:
         self, moving: int, pose_m: np.ndarray, fixed: int, pose_f: np.ndarray
     ) -> float:
         """Share of ``moving``'s probe points deeper than the tolerance inside ``fixed``."""
-        pts = geometry.transform_points(geometry.invert(pose_f) @ pose_m, self.probe[moving])
-        fp = self.f.parts[fixed]
-        lo, hi = fp.vertices.min(axis=0) + self.pen_tol, fp.vertices.max(axis=0) - self.pen_tol
+        rel = geometry.invert(pose_f) @ pose_m
+        lo, hi = self._shrunk_box(fixed)
+        # the probe's box corners first: most pairs are apart, and a box holds its points
+        # (the margin covers rounding, so the answer is the one the points give)
+        corners = geometry.transform_points(rel, self._probe_corners(moving))
+        margin = 1e-9 * self.size
+        if (corners.max(axis=0) < lo - margin).any() or (corners.min(axis=0) > hi + margin).any():
+            return 0.0
+        pts = geometry.transform_points(rel, self.probe[moving])
         near = np.all((pts > lo) & (pts < hi), axis=1)
         if not near.any():
             return 0.0
         depth = self.queries[fixed].penetration(pts[near])
         return float((depth > self.pen_tol).sum() / len(pts))
+
+    def _shrunk_box(self, part: int) -> tuple[np.ndarray, np.ndarray]:
+        """``(3,), (3,)``: the part's vertex box shrunk by the penetration tolerance."""
+        hit = self._shrunk.get(part)
+        if hit is None:
+            v = self.f.parts[part].vertices
+            hit = self._shrunk[part] = (v.min(axis=0) + self.pen_tol, v.max(axis=0) - self.pen_tol)
+        return hit
+
+    def _probe_corners(self, part: int) -> np.ndarray:
+        """``(8, 3) float64``: corners of the box of the part's probe points."""
+        hit = self._corners.get(part)
+        if hit is None:
+            lo, hi = self.probe[part].min(axis=0), self.probe[part].max(axis=0)
+            hit = self._corners[part] = np.array(
+                [[(lo, hi)[i >> k & 1][k] for k in range(3)] for i in range(8)]
+            )
+        return hit
 
     def _penetrates(self, moving: int, pose_m: np.ndarray, fixed: int, pose_f: np.ndarray) -> bool:
         allowed = (
@@ -324,9 +364,14 @@ class AssemblySpace:
         return self.f.sites[sa].angles or ANGLES_90
 
     def attach_rel(self, sa: int, sb: int, angle: float, flip_a=False, flip_b=False) -> np.ndarray:
-        fa = self.f.sites[sa].frame @ _FLIP if flip_a else self.f.sites[sa].frame
-        fb = self.f.sites[sb].frame @ _FLIP if flip_b else self.f.sites[sb].frame
-        return fa @ geometry.rot_z(angle) @ geometry.invert(fb)
+        """``(4, 4) float64``: pose of b relative to a for one option (memoized: read only)."""
+        key = (sa, sb, angle, flip_a, flip_b)
+        hit = self._rel.get(key)
+        if hit is None:
+            fa = self.f.sites[sa].frame @ _FLIP if flip_a else self.f.sites[sa].frame
+            fb = self.f.sites[sb].frame @ _FLIP if flip_b else self.f.sites[sb].frame
+            hit = self._rel[key] = fa @ geometry.rot_z(angle) @ geometry.invert(fb)
+        return hit
 
     def partners(self, a: int) -> list[int]:
         """Parts ``b`` (ascending) with at least one attach option onto ``a``."""
@@ -488,7 +533,7 @@ class MemoizedSpace(AssemblySpace):
             other = sigs[k]
             if (np.linalg.norm(other[:3] - sig[:3]) <= tol
                     and np.linalg.norm(other[3:] - sig[3:]) <= 3.0 * tol * sigma
-                    and self.deviation(g, rep_pose, self.placements[g][k]) <= tol):
+                    and self.same_pose(g, rep_pose, self.placements[g][k])):
                 return int(k)
         self.placements[g].append(rep_pose)
         k = len(self.placements[g]) - 1

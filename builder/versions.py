@@ -59,6 +59,11 @@ class VersionConfig:
     mine_azimuths_per_state: int = 4
     #: subtle views kept per mined state at most
     mine_views_per_state: int = 3
+    #: drawings of posed states (the tiers' measures and mining) come from one Embree
+    #: scene of the state's triangles when it has at most this many, else from one scene
+    #: per part (0, up to 1.1.0 and 2.1.0: always per part). The two agree up to float32
+    #: rounding of grazing rays, so a version fixes it (builder.render.LineRenderer.posed).
+    render_merge_faces: int = 0
     notes: tuple[str, ...] = ()
     profile: str = ""
     #: set on versions whose layout a later one replaced: they no longer build
@@ -71,6 +76,11 @@ class VersionConfig:
         d["enumeration"] = self.enumeration.to_dict()
         if self.enumeration_procedural is not None:
             d["enumeration_procedural"] = self.enumeration_procedural.to_dict()
+        # fields added after 2.1.0 appear only where a version sets them (older versions'
+        # configs, and so their fingerprints and bytes, stay as they were)
+        for name in LATE_VERSION_FIELDS:
+            if d[name] == VersionConfig.__dataclass_fields__[name].default:
+                del d[name]
         return d
 
     def enumeration_for(self, spec: FurnitureSpec) -> EnumerationConfig:
@@ -83,6 +93,10 @@ class VersionConfig:
         for f in self.furniture:
             out[schema.split_name(f.split)].append(f)
         return out
+
+
+#: :class:`VersionConfig` fields added after 2.1.0, recorded only when not at their default.
+LATE_VERSION_FIELDS = ("render_merge_faces",)
 
 
 def _ikea(split_table: dict[str, dict[str, list[str]]]) -> tuple[FurnitureSpec, ...]:
@@ -263,9 +277,38 @@ V2_1_0 = _relayout(
     ),
     "2.1.0", "2026-12-15", _RELEASE_1.replace("{prev}", "2.0.0"),
 )
+#: 1.2.0 and 2.2.0: 1.1.0 and 2.1.0 with the posed states' drawings from one Embree scene
+#: up to 4,096 triangles (drawing a generated furniture's state: 4.4 -> 2.5 ms; a state of
+#: more triangles keeps per-part scenes, faster there).
+_RELEASE_2 = (
+    "Faster builds: the drawings of posed states behind the difficulty measures (own and "
+    "mined negatives' outline_iou and line_f1) come from one Embree scene of the state's "
+    "triangles when it has at most 4,096 (was: one scene per part). The two differ only in "
+    "float32 rounding of grazing rays: {diff} States, views, point clouds and MCAP are "
+    "{prev}'s byte for byte (USD layers carry the new version tag): MINOR version."
+)
+V1_2_0 = dataclasses.replace(
+    V1_1_0, version="1.2.0", release_date="2026-12-15", render_merge_faces=4096,
+    release_notes=_RELEASE_2.format(
+        prev="1.1.0",
+        diff="23 of 1.1.0's 22,504 pairs carry other values (outline_iou by at most "
+        "0.0003, line_f1 by at most 0.0012), no tier flag changed.",
+    ),
+)
+V2_2_0 = dataclasses.replace(
+    V2_1_0, version="2.2.0", release_date="2026-12-15", render_merge_faces=4096,
+    release_notes=_RELEASE_2.format(
+        prev="2.1.0",
+        diff="54 of 2.1.0's 134,706 pairs carry other values (outline_iou by at most "
+        "0.014, line_f1 by at most 0.005), no tier flag changed.",
+    ),
+)
 VERSIONS: dict[str, VersionConfig] = {
     v.version: v
-    for v in (V1_0_0, V1_1_0, dataclasses.replace(_V2_0_0, superseded_by="2.1.0"), V2_1_0)
+    for v in (
+        V1_0_0, V1_1_0, V1_2_0,
+        dataclasses.replace(_V2_0_0, superseded_by="2.1.0"), V2_1_0, V2_2_0,
+    )
 }
 
 #: Small builds for tests and quick looks, per major version.

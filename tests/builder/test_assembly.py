@@ -169,3 +169,40 @@ def test_pegboard_of_any_part_count():
     assert f.n_parts == 20 and len(f.groups) == 3  # board, square pegs, round pegs
     e = enumerate_states(f, EnumerationConfig(option_budget_total=2000))
     assert e.complete.n_placed == 20 and e.counts["bounded_by"] == ["options_total"]
+
+
+def test_physics_shortcuts_answer_as_the_full_tests(table):
+    """The box pre-test of the penetration and the few-samples test of equal placements
+    decide as the tests over every point do (random poses, some near, most apart)."""
+    from builder import geometry
+    from builder.space import AssemblySpace
+
+    f, _ = table
+    sp = AssemblySpace(f, EnumerationConfig())
+    rng = np.random.default_rng(3)
+    checked, same = 0, set()
+    for _ in range(300):
+        a, b = (int(i) for i in rng.choice(f.n_parts, size=2, replace=False))
+        pose_a = f.parts[a].target
+        jitter = geometry.rot_z(float(rng.choice([0.0, 90.0, 3.0])))
+        scale = rng.choice([0.0, 0.01, 0.2, 1.0]) * sp.size
+        jitter[:3, 3] = rng.normal(scale=scale, size=3) if scale else 0.0
+        pose_b = f.parts[b].target @ jitter
+        # the reference: every probe point, as before the pre-test
+        pts = geometry.transform_points(geometry.invert(pose_a) @ pose_b, sp.probe[b])
+        v = f.parts[a].vertices
+        lo, hi = v.min(axis=0) + sp.pen_tol, v.max(axis=0) - sp.pen_tol
+        inside = np.all((pts > lo) & (pts < hi), axis=1)
+        want = 0.0
+        if inside.any():
+            depth = sp.queries[a].penetration(pts[inside])
+            want = float((depth > sp.pen_tol).sum() / len(pts))
+        assert sp._deep_fraction(b, pose_b, a, pose_a) == want
+        checked += want > 0
+        g = sp.group_of[b]
+        rep_a, rep_b = pose_b @ geometry.invert(f.to_rep[b]), f.parts[b].target
+        rep_b = rep_b @ geometry.invert(f.to_rep[b])
+        got = sp.same_pose(g, rep_a, rep_b)
+        assert got == (sp.deviation(g, rep_a, rep_b) <= sp.same_tol)
+        same.add(got)
+    assert checked > 0 and same == {True, False}  # both answers were tested

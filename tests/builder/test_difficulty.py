@@ -82,3 +82,50 @@ def test_chamfer_is_zero_for_the_same_cloud_and_grows_with_a_shift():
     p = rng.random((600, 3))
     assert difficulty.chamfer(p, p) == 0.0
     assert difficulty.chamfer(p + [0.1, 0, 0], p) > difficulty.chamfer(p + [0.01, 0, 0], p)
+
+
+# ------------------------------------------- fast paths give the reference's answers
+def _states(f):
+    complete = {p.index: p.target for p in f.parts}
+    yield complete
+    for i in complete:  # every part missing in turn
+        yield {j: p for j, p in complete.items() if j != i}
+
+
+def test_one_merged_scene_draws_what_per_part_scenes_draw(bookcase):
+    from builder import render
+
+    f, drawer = bookcase
+    for poses in _states(f):
+        t = drawer._transforms(poses)
+        merged = render.LineRenderer.posed(drawer._prepared, t, f.id, merge_faces=10**9)
+        per_part = render.LineRenderer.posed(drawer._prepared, t, f.id, merge_faces=0)
+        assert merged._scene is not None and per_part._part_scenes
+        for az in (0.0, 35.0, 200.0):
+            cam = drawer._cam(az, 256)
+            assert np.array_equal(merged.render(cam), per_part.render(cam))
+
+
+def test_near_lines_is_the_distance_transform_within_the_tolerance():
+    rng = np.random.default_rng(0)
+    for density in (0.0, 0.002, 0.02, 0.2):
+        lines = rng.random((96, 96)) < density
+        lines[0, :7] = lines[-1, -3:] = True  # at the border too
+        want = difficulty.distance_to_lines(lines) <= difficulty.TOL_PX
+        assert np.array_equal(difficulty.near_lines(lines), want)
+
+
+def test_packed_comparison_gives_the_floats_of_compare(bookcase):
+    f, drawer = bookcase
+    complete = {p.index: p.target for p in f.parts}
+    for az in (0.0, 35.0, 200.0):
+        pos = _draw(drawer, complete, az)
+        for poses in _states(f):
+            neg = _draw(drawer, poses, az)
+            got = difficulty.compare_packed(
+                difficulty.PackedDrawing.of(neg), difficulty.PackedDrawing.of(pos)
+            )
+            assert got == difficulty.compare(neg, pos)  # exactly, not approximately
+    blank = np.full((64, 64), 255, np.uint8)
+    packed = difficulty.PackedDrawing.of(blank)
+    assert difficulty.compare_packed(packed, packed) == difficulty.compare(blank, blank)

@@ -52,7 +52,8 @@ def test_superseded_versions_point_to_their_successor():
     from builder import versions
     from builder.errors import ConfigError
 
-    assert versions.resolve(1).version == "1.1.0" and versions.resolve(2).version == "2.1.0"
+    assert versions.resolve(1).version == "1.2.0" and versions.resolve(2).version == "2.2.0"
+    assert versions.resolve("1.1").version == "1.1.0"  # still builds
     for old, new in (("1.0.0", "1.1.0"), ("2.0", "2.1.0")):
         with pytest.raises(ConfigError, match=f"superseded by {new}"):
             versions.resolve(old)
@@ -63,3 +64,21 @@ def test_superseded_versions_point_to_their_successor():
     ]
     assert (v100.seed, v100.n_points, v100.enumeration) == (v110.seed, v110.n_points,
                                                            v110.enumeration)  # fmt: skip
+
+
+def test_a_late_version_field_leaves_older_configs_and_fingerprints_as_they_were():
+    """1.2.0 / 2.2.0 differ from 1.1.0 / 2.1.0 by ``render_merge_faces`` alone; the field is
+    not in the older configs' dicts (their dataset_info, fingerprints and bytes)."""
+    import dataclasses
+
+    from builder import versions
+
+    for old, new in (("1.1.0", "1.2.0"), ("2.1.0", "2.2.0")):
+        a, b = versions.VERSIONS[old], versions.VERSIONS[new]
+        assert "render_merge_faces" not in a.to_dict() and a.render_merge_faces == 0
+        assert b.to_dict()["render_merge_faces"] == b.render_merge_faces > 0
+        same = dataclasses.replace(
+            b, version=a.version, release_date=a.release_date,
+            release_notes=a.release_notes, render_merge_faces=0,
+        )
+        assert same == a
