@@ -8,6 +8,7 @@ one-time setup reported separately.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import resource
@@ -178,14 +179,16 @@ def bench_build(
     profile: str | None = None,
     assets: str | None = None,
     workers: int | None = None,
+    keep: str | os.PathLike | None = None,
 ) -> dict:
     """A whole ``builder build`` in a child process: wall time, peak memory, size.
 
     Peak memory is the largest resident set of the build and its workers
-    (``RUSAGE_CHILDREN``); the dataset goes to a temporary folder, removed after.
+    (``RUSAGE_CHILDREN``); the dataset goes to a temporary folder, removed after, or to
+    ``keep`` (kept; the figures then give its ``MANIFEST``'s sha256).
     """
 
-    out = Path(tempfile.mkdtemp(prefix="assembly2d-bench-"))
+    out = Path(keep) if keep else Path(tempfile.mkdtemp(prefix="assembly2d-bench-"))
     cmd = [
         sys.executable,
         "-m",
@@ -211,12 +214,19 @@ def bench_build(
             preexec_fn=(lambda: every_cpu(0, range(os.cpu_count() or 1))) if every_cpu else None,
         )
         wall = time.perf_counter() - t0
-        peak_kb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+        usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+        peak_kb = usage.ru_maxrss
         size = sum(p.stat().st_size for p in out.rglob("*") if p.is_file())
         n_files = sum(1 for p in out.rglob("*") if p.is_file())
+        manifests = sorted(out.glob("*/*/MANIFEST"))
+        manifest = hashlib.sha256(manifests[0].read_bytes()).hexdigest() if manifests else None
     finally:
-        shutil.rmtree(out, ignore_errors=True)
+        if not keep:
+            shutil.rmtree(out, ignore_errors=True)
     return {
+        "build_manifest_sha256": manifest,
+        "build_cpu_s": round(usage.ru_utime + usage.ru_stime, 1),
+        "build_load_average_1min_after": round(os.getloadavg()[0], 2),
         "build_version": str(version) + (f"+{profile}" if profile else ""),
         "build_wall_s": round(wall, 2),
         "build_peak_rss_mb": round(peak_kb / 1024, 1),

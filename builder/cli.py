@@ -195,6 +195,7 @@ def _cmd_bench(args) -> int:
             "profile": args.build_profile,
             "assets": args.assets,
             "workers": args.workers,
+            "keep": args.build_keep,
         },
     }
     figures = {"furniture": [f.id for f in furniture]}
@@ -344,6 +345,11 @@ def _add_view_commands(sub) -> None:
     )
     p.add_argument("--build-version", default="1", help="version for the build stage")
     p.add_argument("--build-profile", default=None, help="profile for the build stage")
+    p.add_argument(
+        "--build-keep", default=None, metavar="DIR",
+        help="keep the build stage's dataset under DIR (a new or empty folder; default: a "
+        "temporary one, removed): two runs' MANIFESTs can then be compared",
+    )
     p.add_argument(
         "--workers",
         type=cliargs.workers,

@@ -357,6 +357,21 @@ def test_cli_bench_json():
     assert set(figures["render_per_furniture"]) == {"chair_ivar_0668", "table_benno_0141"}
 
 
+def test_cli_bench_build_keeps_the_dataset_and_names_its_manifest(tmp_path):
+    """``--build-keep``: the build stage's dataset stays, and its figures give the sha256 of
+    its MANIFEST (two runs' builds can be compared) and the CPU seconds."""
+    import hashlib
+
+    keep = tmp_path / "kept"
+    r = _cli("bench", "--json", "--stages", "build", "--build-version", "2",
+             "--build-profile", "smoke", "--workers", "1", "--build-keep", str(keep))
+    assert r.returncode == 0, r.stderr
+    figures = json.loads(r.stdout.strip().splitlines()[-1])
+    manifest = keep / "assembly2d" / "2.2.0+smoke" / "MANIFEST"
+    assert figures["build_manifest_sha256"] == hashlib.sha256(manifest.read_bytes()).hexdigest()
+    assert figures["build_cpu_s"] > 0 and figures["build_wall_s"] > 0
+
+
 @needs_assets
 def test_cli_state_and_sheet_use_the_enumeration(tmp_path, monkeypatch):
     """``--state`` and the sheet's states row, with a stand-in for the enumeration."""
