@@ -4,7 +4,11 @@
     The version-1 test furniture (docs/design.md, "Versions"): bookcase_hensvik_0565,
     chair_balser_0115, table_benno_0141, table_dalom_0267.
 ``assembly-thesis``
-    chair_ivar_0668 alone, the thesis' RL experiment.
+    chair_ivar_0668 alone, the thesis' RL experiment. A ``learned2d`` reward model that
+    trains and gets no checkpoint is trained on Ivar's own states, as in the thesis:
+    the ``train`` split of the conformity task ``conformity-ivar`` (Ivar's states other
+    than the complete one divided 70/10/20 into train/validation/test,
+    :func:`benchmark.tasks.own_state_division`), see :func:`train_reward`.
 
 Only the IKEA assets are needed (``--assets`` or ``$ASSEMBLY2D_ASSETS``), not a built
 dataset. Protocol, per (task, policy, seed): for each furniture a fresh policy (trained
@@ -69,7 +73,7 @@ ASSEMBLY = register_task(AssemblyTask(
 ASSEMBLY_THESIS = register_task(AssemblyTask(
     "assembly-thesis",
     "the assembly task on chair_ivar_0668 alone, the thesis' RL experiment",
-    THESIS, "validation"))
+    THESIS, "validation", reward_task="conformity-ivar"))
 
 
 # ----------------------------------------------------------------------- metrics
@@ -162,6 +166,46 @@ def _episode(env, policy, seed: int) -> dict:
     }
 
 
+def train_reward(task_name: str, model: str, seed: int, budget: Budget, device: str, *,
+                 data, results_dir: str | Path, options: dict | None = None) -> dict:
+    """Train the ``learned2d`` reward model of an assembly task as the task says.
+
+    Runs the conformity baseline ``model`` on the task's :attr:`AssemblyTask.reward_task`
+    (:func:`benchmark.runner.run_one`: fit on its ``train`` split, scored on its ``test``
+    split, result and checkpoint written under ``results_dir``).
+
+    Returns
+    -------
+    dict
+        ``checkpoint`` (the ``model.pt`` written), ``task``, ``model``, ``seed``,
+        ``result`` (the conformity result file), ``dataset``, ``auroc`` and ``hard_auroc``
+        on the held-out ``test`` split, ``fit_s``.
+    """
+    # lazy: the runner imports the metrics machinery; only reward training needs it
+    from benchmark import runner
+
+    task = get_task(task_name)
+    cls = get_baseline(model)
+    if not getattr(cls, "trains", False):
+        raise ConfigError(f"learned2d: {model!r} does not train")
+    if task.reward_task is None:
+        raise ConfigError(f"task {task_name!r} names no data to train the learned2d model "
+                          f"{model!r} on: pass --reward-checkpoint")
+    rec = runner.run_one(data, task.reward_task, model, seed, budget, device,
+                         results_dir=results_dir, options=options)
+    stem = results.result_filename(task.reward_task, model, seed).removesuffix(".json")
+    ckpt = Path(results_dir) / "models" / stem / "model.pt"
+    if not ckpt.is_file():
+        raise ConfigError(f"learned2d: training {model!r} on {task.reward_task!r} wrote no "
+                          f"checkpoint at {ckpt}")
+    return {
+        "checkpoint": str(ckpt), "task": task.reward_task, "model": model, "seed": int(seed),
+        "result": str(Path(results_dir) / f"{stem}.json"), "dataset": rec["dataset"],
+        "auroc": rec["metrics"]["auroc"], "hard_auroc": rec["hard"]["metrics"]["auroc"],
+        "fit_s": rec["timings"]["fit_s"],
+    }
+
+
 def _checkpoint_for(checkpoint: str | Path, furniture_id: str) -> Path:
     """The checkpoint of one furniture: the file itself, or ``<folder>/<furniture>.zip``."""
     path = Path(checkpoint)
@@ -189,6 +233,7 @@ def run_one(
     record_dir: str | Path | None = None,
     on_furniture=None,
     checkpoint: str | Path | None = None,
+    reward_training: dict | None = None,
 ) -> dict:
     """Run a policy on an assembly task, score it, write the result.
 
@@ -211,6 +256,9 @@ def run_one(
         or a folder holding ``<furniture>.zip`` per furniture. Without it, a trained
         policy with ``save(path)`` is saved to
         ``<results_dir>/models/<task>__<policy>__seed<k>/<furniture>.zip``.
+    reward_training : dict, optional
+        What :func:`train_reward` returned for the ``learned2d`` checkpoint used (kept
+        in the result's ``baseline_config.reward_training``).
 
     Returns
     -------
@@ -312,7 +360,9 @@ def run_one(
         "timings": {k: round(v, 4) for k, v in timings.items()},
         "code_version": results.code_version(),
         "hardware": results.hardware(device),
-        "baseline_config": {"per_furniture": configs, "reward_config": reward_config},
+        "baseline_config": {"per_furniture": configs, "reward_config": reward_config,
+                            **({"reward_training": reward_training}
+                               if reward_training and cls.reward == "learned2d" else {})},
         "env": {"id": ENV_ID, "reward": cls.reward, "reward_kwargs": rkw, **env_kwargs},
         **rep,
         "episodes": rows,

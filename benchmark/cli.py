@@ -178,6 +178,14 @@ def _cmd_evaluate(args) -> int:
     records = []
     if conf_t:
         data = _open_data(args.data)
+        if args.tasks is None:  # every task: those this dataset cannot serve are skipped
+            # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
+            from benchmark.registry import get_task
+
+            skip = [t for t in conf_t if not get_task(t).applies(data)]
+            if skip:
+                log.warning("note: %s has no data for %s: skipped", data.root, ", ".join(skip))
+            conf_t = [t for t in conf_t if t not in skip]
         preds = results_dir / "predictions" if args.save_predictions else None
         log.info("dataset %s %s (%s); tasks %s; baselines %s; seeds %s; budget %s; device %s",
                  data.name, data.version, data.root, ", ".join(conf_t), ", ".join(conf_b),
@@ -247,13 +255,39 @@ def _evaluate_assembly(args, tasks, policies, seeds, budget, device, results_dir
     reward_kwargs = {"learned2d": {"model": args.reward_model}}
     if args.reward_checkpoint:
         reward_kwargs["learned2d"]["checkpoint"] = args.reward_checkpoint
+    reward_options = _parse_options(args.reward_option or [])
+    if reward_options:
+        reward_kwargs["learned2d"]["options"] = reward_options
     log.info("assembly: tasks %s; policies %s; seeds %s; budget %s; device %s; learned2d "
              "model %s", ", ".join(tasks), ", ".join(policies), seeds, budget.name, device,
              args.reward_model)
+    # a learned2d model that trains, with no checkpoint: trained as each task says, once
+    # per (task, seed), before the policies that use it
+    train_reward = (not args.reward_checkpoint and getattr(
+        get_baseline(args.reward_model), "trains", False) and any(
+        getattr(get_baseline(p), "reward", None) == "learned2d" for p in policies))
+    data = _open_data(args.data) if train_reward else None
+    trained: dict = {}
     out = []
     for t in tasks:
         for p in policies:
             for s in seeds:
+                rkw, reward_training = reward_kwargs, None
+                if train_reward and get_baseline(p).reward == "learned2d":
+                    if (t, s) not in trained:
+                        log.info("learned2d: training %s for %s, seed %s (%s)",
+                                 args.reward_model, t, s, data.root)
+                        trained[t, s] = assembly_tasks.train_reward(
+                            t, args.reward_model, s, budget, device, data=data,
+                            results_dir=results_dir, options=reward_options)
+                        got = trained[t, s]
+                        console.print(
+                            f"  {got['task']} / {args.reward_model} / seed {s}: held-out "
+                            f"AUROC {_fmt(got['auroc'])} (fit {got['fit_s']:.1f} s) -> "
+                            f"{got['checkpoint']}", soft_wrap=True)
+                    reward_training = trained[t, s]
+                    rkw = {"learned2d": {**reward_kwargs["learned2d"],
+                                         "checkpoint": reward_training["checkpoint"]}}
                 def each(fid, eps, _t=t, _p=p, _s=s):
                     ok = sum(e["success"] for e in eps)
                     console.print(f"  {_t} / {_p} / seed {_s} / {fid}: success {ok}/{len(eps)}",
@@ -261,9 +295,9 @@ def _evaluate_assembly(args, tasks, policies, seeds, budget, device, results_dir
 
                 rec = assembly_tasks.run_one(
                     t, p, s, budget, device, assets=args.assets, furniture=furniture,
-                    reward_kwargs=reward_kwargs, episodes=args.episodes,
+                    reward_kwargs=rkw, episodes=args.episodes,
                     results_dir=results_dir, record_dir=args.record, on_furniture=each,
-                    checkpoint=checkpoint(p))
+                    checkpoint=checkpoint(p), reward_training=reward_training)
                 m = rec["metrics"]
                 console.print(
                     f"  {t} / {p} / seed {s}: success {_fmt(m['success_rate'])}, correct "
@@ -455,7 +489,11 @@ def parser() -> argparse.ArgumentParser:
     g.add_argument("--reward-model", default="silhouette", metavar="BASELINE",
                    help="conformity baseline behind the learned2d reward (default: silhouette)")
     g.add_argument("--reward-checkpoint", default=None, metavar="FILE",
-                   help="weights for a learned2d model that trains")
+                   help="weights for a learned2d model that trains (default: trained as the "
+                        "task says, e.g. assembly-thesis on conformity-ivar's train split of "
+                        "--data)")
+    g.add_argument("--reward-option", action="append", default=[], metavar="NAME=VALUE",
+                   help="an option of the --reward-model (repeatable; also used to train it)")
     g.add_argument("--record", metavar="DIR", default=None,
                    help="write each furniture's first episode as MCAP under DIR")
     p.add_argument("--option", action="append", metavar="NAME=VALUE",

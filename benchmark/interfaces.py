@@ -215,6 +215,10 @@ class Task(abc.ABC):
     def build(self, data: BenchmarkData, split: str) -> pd.DataFrame:
         """The split's pairs, columns :data:`PAIR_COLUMNS` (any order of rows)."""
 
+    def applies(self, data: BenchmarkData) -> bool:
+        """Whether the dataset has what the task needs (a run of every task skips it if not)."""
+        return True
+
     def pairs(self, data: BenchmarkData, split: str) -> PairSet:
         """The split's pairs as a :class:`PairSet`, validated, sorted by ``pair_id``, memoized."""
         split = schema.split_name(split)  # "val" still means validation
@@ -253,7 +257,12 @@ def _validate(frame: pd.DataFrame, where: str) -> None:
 
 @dataclass(frozen=True)
 class AssemblyTask:
-    """An assembly task: furniture to assemble and the environment's settings."""
+    """An assembly task: furniture to assemble and the environment's settings.
+
+    ``reward_task``: the conformity task a ``learned2d`` reward model that trains is
+    trained on (on its ``train`` split) when no checkpoint is given; ``None``: a
+    checkpoint is needed.
+    """
 
     name: str
     description: str
@@ -261,6 +270,7 @@ class AssemblyTask:
     split: str
     kind: str = "assembly"
     env_kwargs: dict = field(default_factory=dict)
+    reward_task: str | None = None
 
     def __repr__(self) -> str:
         return f"<task {self.name}>"

@@ -373,7 +373,9 @@ class Learned2D(RewardProvider):
             raise ConfigError(f"learned2d: baseline {model!r} takes no checkpoint")
         elif cls.trains:
             raise ConfigError(f"learned2d: baseline {model!r} trains; pass a checkpoint "
-                              "(reward_kwargs={'checkpoint': PATH}, --reward-checkpoint)")
+                              "(reward_kwargs={'checkpoint': PATH}, --reward-checkpoint), or "
+                              "run a task that says what to train it on "
+                              "(benchmark.assembly_tasks.train_reward)")
         else:
             self.model = cls(seed=seed, device=device, options=extra or None)
 

@@ -26,7 +26,25 @@
 
     Pair ids: ``<F>/neg/<state_id>`` and ``<F>/pos/<k:05d>``.
 
-Both tasks train on ``train`` and are evaluated on ``test`` (unseen furniture).
+``conformity-ivar``
+    One furniture's own states (chair_ivar_0668, the thesis' RL furniture: its reward
+    model was trained on Ivar's states), divided into ``train`` / ``validation`` /
+    ``test`` by :func:`own_state_division`: within each stratum (kind, parts placed) of
+    the furniture's states other than the complete one, a permutation from
+    ``rng_for("own-states", furniture, kind, n_placed)``; position ``k`` of ``n`` goes to
+    ``train`` when ``(k + 0.5) / n < 0.7``, else ``validation`` when below 0.8, else
+    ``test`` (70/10/20 per stratum). Per split, each of its negative states is shown
+    with :data:`OWN_VIEWS_PER_STATE` drawings of the furniture (azimuths drawn
+    uniformly, ``rng_for("own-states", furniture, split)``); positives are the complete
+    state (the only one: it is in every split), as many as the negatives, cycling
+    through the drawings in a seeded permutation. Drawings of every azimuth the dataset
+    has of the furniture for ``train``/``validation``, the test protocol's front views
+    (:func:`builder.camera.view_azimuths`, 0-89) for ``test``. Hard tier: positives and
+    misassembled states with every part placed; no difficulty tiers. Pair ids
+    ``<F>/<split>/neg/<state_id>/<r>`` and ``<F>/<split>/pos/<k:05d>``.
+
+``conformity`` and ``conformity-thesis`` train on ``train`` and are evaluated on
+``test`` (unseen furniture); ``conformity-ivar`` holds one furniture's states out.
 """
 
 from __future__ import annotations
@@ -38,6 +56,7 @@ from benchmark.data import BenchmarkData
 from benchmark.interfaces import PAIR_COLUMNS, Task  # noqa: F401 - re-exported
 from benchmark.registry import register_task
 from builder import schema
+from builder.camera import view_azimuths
 from builder.errors import DatasetError
 from builder.geometry import rng_for
 
@@ -139,5 +158,89 @@ class ConformityThesis(Task):
         return pd.concat(parts, ignore_index=True)
 
 
+#: Share of each stratum's states per split of :func:`own_state_division` (cumulative).
+OWN_DIVISION = (("train", 0.7), ("validation", 0.8), ("test", 1.0))
+#: Drawings per negative state, per split, in :class:`OwnStates`.
+OWN_VIEWS_PER_STATE = {"train": 4, "validation": 1, "test": 1}
+
+
+def own_state_division(states: pd.DataFrame, furniture_id: str) -> pd.Series:
+    """The split (``train``/``validation``/``test``) of each state of one furniture.
+
+    ``states``: the states table (any splits); returns a Series indexed by state id,
+    the complete state excluded (it is every split's positive). See the module
+    docstring (``conformity-ivar``).
+    """
+    mine = states[(states["furniture_id"] == furniture_id) & (states["kind"] != "complete")]
+    out = {}
+    for (kind, n_placed), g in mine.groupby(["kind", "n_placed"], sort=True):
+        ids = np.sort(g["state_id"].to_numpy(str))
+        order = rng_for("own-states", furniture_id, kind, int(n_placed)).permutation(len(ids))
+        for k, i in enumerate(order):
+            q = (k + 0.5) / len(ids)
+            out[ids[i]] = next(name for name, upper in OWN_DIVISION if q < upper)
+    return pd.Series(out, dtype=object).sort_index()
+
+
+class OwnStates(Task):
+    """One furniture's own states, held out by state (see the module docstring)."""
+
+    kind = "conformity"
+
+    def __init__(self, name: str, furniture_id: str):
+        self.name = name
+        self.furniture_id = furniture_id
+        self.description = (
+            f"{furniture_id}'s own states divided 70/10/20 into train/validation/test "
+            "(the thesis' reward-model setting); drawing of it vs its state's cloud"
+        )
+
+    def applies(self, data: BenchmarkData) -> bool:
+        return bool((data.states["furniture_id"] == self.furniture_id).any())
+
+    def build(self, data: BenchmarkData, split: str) -> pd.DataFrame:
+        f = self.furniture_id
+        st = data.states[data.states["furniture_id"] == f]
+        complete = st[st["kind"] == "complete"]
+        if len(complete) != 1:
+            raise DatasetError(f"{data.root}: task {self.name!r}: furniture {f!r} has "
+                               f"{len(complete)} complete states, not 1")
+        division = own_state_division(st, f)
+        neg = st.set_index("state_id").loc[division.index[division == split]]
+        vw = data.views[data.views["furniture_id"] == f].sort_values("azimuth", kind="stable")
+        if split == "test":
+            vw = vw[vw["azimuth"].isin(view_azimuths("test"))]
+        views = vw["view_id"].to_numpy()
+        if not len(views) or not len(neg):
+            raise DatasetError(f"{data.root}: task {self.name!r}: no {split} "
+                               f"{'views' if len(neg) else 'states'} of {f!r}")
+        r = OWN_VIEWS_PER_STATE[split]
+        n = len(neg) * r
+        rng = rng_for("own-states", f, split)
+        neg_views = views[rng.integers(0, len(views), n)]
+        pos_views = np.tile(rng.permutation(views), -(-n // len(views)))[:n]
+        sid = np.repeat(neg.index.to_numpy(str), r)
+        rep = np.tile(np.arange(r), len(neg))
+        full = np.repeat((neg["n_placed"] == neg["n_parts"]).to_numpy(), r)
+        kind = np.repeat(neg["kind"].to_numpy(object), r)
+        common = {"split": split, "furniture_id": f, "class": complete["class"].iloc[0],
+                  "state_furniture_id": f, **_NO_DIFFICULTY}
+        return pd.concat([
+            pd.DataFrame({
+                "pair_id": [f"{f}/{split}/neg/{s}/{k}" for s, k in zip(sid, rep, strict=True)],
+                **common, "view_id": neg_views, "state_id": sid,
+                "label": np.zeros(n, np.int8), "negative_kind": kind,
+                "hard": (kind == "misassembled") & full,
+            }),
+            pd.DataFrame({
+                "pair_id": [f"{f}/{split}/pos/{k:05d}" for k in range(n)],
+                **common, "view_id": pos_views, "state_id": complete["state_id"].iloc[0],
+                "label": np.ones(n, np.int8), "negative_kind": "positive", "hard": True,
+            }),
+        ], ignore_index=True)
+
+
 CONFORMITY = register_task(Conformity())
 CONFORMITY_THESIS = register_task(ConformityThesis())
+#: The thesis' reward-model data: Ivar's own states (``assembly-thesis`` trains on it).
+CONFORMITY_IVAR = register_task(OwnStates("conformity-ivar", "chair_ivar_0668"))
