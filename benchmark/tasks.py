@@ -28,20 +28,29 @@
 
 ``conformity-ivar``
     One furniture's own states (chair_ivar_0668, the thesis' RL furniture: its reward
-    model was trained on Ivar's states), divided into ``train`` / ``validation`` /
-    ``test`` by :func:`own_state_division`: within each stratum (kind, parts placed) of
-    the furniture's states other than the complete one, a permutation from
-    ``rng_for("own-states", furniture, kind, n_placed)``; position ``k`` of ``n`` goes to
-    ``train`` when ``(k + 0.5) / n < 0.7``, else ``validation`` when below 0.8, else
-    ``test`` (70/10/20 per stratum). Per split, each of its negative states is shown
-    with :data:`OWN_VIEWS_PER_STATE` drawings of the furniture (azimuths drawn
-    uniformly, ``rng_for("own-states", furniture, split)``); positives are the complete
-    state (the only one: it is in every split), as many as the negatives, cycling
-    through the drawings in a seeded permutation. Drawings of every azimuth the dataset
-    has of the furniture for ``train``/``validation``, the test protocol's front views
-    (:func:`builder.camera.view_azimuths`, 0-89) for ``test``. Hard tier: positives and
-    misassembled states with every part placed; no difficulty tiers. Pair ids
-    ``<F>/<split>/neg/<state_id>/<r>`` and ``<F>/<split>/pos/<k:05d>``.
+    model was trained on Ivar's states): the dataset's, extended by the states an
+    agent meets (:mod:`benchmark.own_states`: every successor of a correct state and
+    the states of 1000 seeded random episodes; IKEA assets needed). For a reward
+    model, label 1 iff the cloud is a *correct* assembly of the drawn furniture so
+    far (kind ``complete`` or ``incomplete``: every placed part where a part of its
+    group belongs), 0 if any part is misplaced (``misassembled``). (Label 1 for the
+    complete state alone, as in ``conformity``, gives a reward that is flat until the
+    last part: every partial assembly scores 0, right or wrong.) The states other
+    than the complete one are divided into ``train`` / ``validation`` / ``test`` by
+    :func:`own_state_division`:
+    within each stratum (kind, parts placed), a permutation from
+    ``rng_for("own-states", furniture, kind, n_placed)``; position ``k`` of ``n`` goes
+    to ``train`` when ``(k + 0.5) / n < 0.7``, else ``validation`` when below 0.8, else
+    ``test`` (70/10/20 per stratum); the complete state is in every split. Per split,
+    each misassembled state is shown with :data:`OWN_VIEWS_PER_STATE` drawings of the
+    furniture (azimuths drawn uniformly, ``rng_for("own-states", furniture, split)``);
+    positives, as many, cycle through the split's correct states (the complete one
+    included) and, independently, through the drawings, each in a seeded permutation.
+    Drawings of every azimuth the dataset has of the furniture for ``train`` and
+    ``validation``, the test protocol's front views (:func:`builder.camera.view_azimuths`,
+    0-89) for ``test``. Hard tier: positives and misassembled states with every part
+    placed; no difficulty tiers. Pair ids ``<F>/<split>/neg/<state_id>/<r>`` and
+    ``<F>/<split>/pos/<k:05d>``.
 
 ``conformity`` and ``conformity-thesis`` train on ``train`` and are evaluated on
 ``test`` (unseen furniture); ``conformity-ivar`` holds one furniture's states out.
@@ -161,7 +170,7 @@ class ConformityThesis(Task):
 #: Share of each stratum's states per split of :func:`own_state_division` (cumulative).
 OWN_DIVISION = (("train", 0.7), ("validation", 0.8), ("test", 1.0))
 #: Drawings per negative state, per split, in :class:`OwnStates`.
-OWN_VIEWS_PER_STATE = {"train": 4, "validation": 1, "test": 1}
+OWN_VIEWS_PER_STATE = {"train": 2, "validation": 1, "test": 1}
 
 
 def own_state_division(states: pd.DataFrame, furniture_id: str) -> pd.Series:
@@ -192,49 +201,67 @@ class OwnStates(Task):
         self.furniture_id = furniture_id
         self.description = (
             f"{furniture_id}'s own states divided 70/10/20 into train/validation/test "
-            "(the thesis' reward-model setting); drawing of it vs its state's cloud"
+            "(the thesis' reward-model setting): is the cloud a correct assembly so far?"
         )
 
     def applies(self, data: BenchmarkData) -> bool:
         return bool((data.states["furniture_id"] == self.furniture_id).any())
 
+    def extend(self, data: BenchmarkData) -> BenchmarkData:
+        """The dataset with the furniture's states extended by the states an agent meets
+        (:class:`benchmark.own_states.OwnStatesData`; needs the IKEA assets), memoized."""
+        # lazy: the environment (renderer, physics) only when this task's pairs are built
+        from benchmark.own_states import OwnStatesData
+
+        if isinstance(data, OwnStatesData) and data.furniture_id == self.furniture_id:
+            return data
+        key = ("own-states", self.furniture_id)
+        if key not in data.memo:
+            data.memo[key] = OwnStatesData(data.root, self.furniture_id)
+        return data.memo[key]
+
+    def pairs(self, data: BenchmarkData, split: str):
+        return super().pairs(self.extend(data), split)
+
     def build(self, data: BenchmarkData, split: str) -> pd.DataFrame:
         f = self.furniture_id
-        st = data.states[data.states["furniture_id"] == f]
-        complete = st[st["kind"] == "complete"]
+        st = data.states[data.states["furniture_id"] == f].set_index("state_id")
+        complete = st.index[st["kind"] == "complete"]
         if len(complete) != 1:
             raise DatasetError(f"{data.root}: task {self.name!r}: furniture {f!r} has "
                                f"{len(complete)} complete states, not 1")
-        division = own_state_division(st, f)
-        neg = st.set_index("state_id").loc[division.index[division == split]]
+        division = own_state_division(st.reset_index(), f)
+        mine = st.loc[division.index[division == split]]
+        neg = mine[mine["kind"] == "misassembled"]
+        correct = np.concatenate([complete.to_numpy(str),
+                                  mine.index[mine["kind"] != "misassembled"].to_numpy(str)])
         vw = data.views[data.views["furniture_id"] == f].sort_values("azimuth", kind="stable")
         if split == "test":
             vw = vw[vw["azimuth"].isin(view_azimuths("test"))]
         views = vw["view_id"].to_numpy()
         if not len(views) or not len(neg):
             raise DatasetError(f"{data.root}: task {self.name!r}: no {split} "
-                               f"{'views' if len(neg) else 'states'} of {f!r}")
+                               f"{'views' if len(neg) else 'misassembled states'} of {f!r}")
         r = OWN_VIEWS_PER_STATE[split]
         n = len(neg) * r
         rng = rng_for("own-states", f, split)
         neg_views = views[rng.integers(0, len(views), n)]
         pos_views = np.tile(rng.permutation(views), -(-n // len(views)))[:n]
+        pos_states = np.tile(rng.permutation(correct), -(-n // len(correct)))[:n]
         sid = np.repeat(neg.index.to_numpy(str), r)
         rep = np.tile(np.arange(r), len(neg))
         full = np.repeat((neg["n_placed"] == neg["n_parts"]).to_numpy(), r)
-        kind = np.repeat(neg["kind"].to_numpy(object), r)
-        common = {"split": split, "furniture_id": f, "class": complete["class"].iloc[0],
+        common = {"split": split, "furniture_id": f, "class": st["class"].iloc[0],
                   "state_furniture_id": f, **_NO_DIFFICULTY}
         return pd.concat([
             pd.DataFrame({
                 "pair_id": [f"{f}/{split}/neg/{s}/{k}" for s, k in zip(sid, rep, strict=True)],
                 **common, "view_id": neg_views, "state_id": sid,
-                "label": np.zeros(n, np.int8), "negative_kind": kind,
-                "hard": (kind == "misassembled") & full,
+                "label": np.zeros(n, np.int8), "negative_kind": "misassembled", "hard": full,
             }),
             pd.DataFrame({
                 "pair_id": [f"{f}/{split}/pos/{k:05d}" for k in range(n)],
-                **common, "view_id": pos_views, "state_id": complete["state_id"].iloc[0],
+                **common, "view_id": pos_views, "state_id": pos_states,
                 "label": np.ones(n, np.int8), "negative_kind": "positive", "hard": True,
             }),
         ], ignore_index=True)

@@ -454,20 +454,26 @@ class AssembleEnv(gym.Env):
         """
         acts = np.atleast_1d(np.asarray(actions, dtype=np.int64))
         out = np.full(len(acts), np.nan)
-        states, rows, completes = [], [], []
-        for k, i in enumerate(acts.tolist()):
+        got = self.successors(acts)
+        rows = [k for k, s in enumerate(got) if s is not None]
+        states = [got[k] for k in rows]
+        for k, s, (phi, _) in zip(rows, states, self.rewarder.scores(states), strict=True):
+            out[k] = self.rewarder.reward(self._phi, phi,
+                                          len(s.placed) == self.furniture.n_parts)
+        return out
+
+    def successors(self, actions) -> list:
+        """The states the ``actions`` would lead to now (``None`` for an invalid one),
+        as the dataset represents them; side-effect free, no reward computed."""
+        acts = np.atleast_1d(np.asarray(actions, dtype=np.int64))
+        out = []
+        for i in acts.tolist():
             hit = self._valid.get(i)
             if hit is None:
+                out.append(None)
                 continue
             who, gb, pid, _, fam = hit
-            node = self._node.with_part(who, gb, pid, fam, None)
-            s = node.to_state(self.space)
-            states.append(s)
-            rows.append(k)
-            completes.append(len(s.placed) == self.furniture.n_parts)
-        for k, (phi, _), complete in zip(rows, self.rewarder.scores(states), completes,
-                                         strict=True):
-            out[k] = self.rewarder.reward(self._phi, phi, complete)
+            out.append(self._node.with_part(who, gb, pid, fam, None).to_state(self.space))
         return out
 
     def describe_action(self, action: int) -> dict:
