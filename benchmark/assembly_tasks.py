@@ -25,7 +25,9 @@ the metrics do not depend on it:
 - ``episode_length``: steps (invalid ones included); ``dead_end_rate``: episodes
   ending with parts left but no valid action; ``invalid_rate``: share of steps
   that were invalid actions; ``return``: under the policy's own reward (compare
-  only between policies of one reward).
+  only between policies of one reward). Each episode also records ``potential_sum``,
+  the sum of ``phi`` of the states after each valid step: the return of a reward that
+  is the score itself at every step, as the thesis' (docs/benchmark.md, Assembly).
 
 Each metric is the mean over episodes with a 95% two-stage bootstrap interval
 (furniture with replacement, then episodes), as the conformity metrics; per furniture
@@ -139,7 +141,7 @@ def fingerprint(furniture: list, env_kwargs: dict) -> str:
 def _episode(env, policy, seed: int) -> dict:
     policy.reset(seed)
     obs, info = env.reset(seed=seed)
-    total, steps, invalid = 0.0, 0, 0
+    total, steps, invalid, scores = 0.0, 0, 0, 0.0
     times = []
     while True:
         action = policy.act(env.unwrapped, obs, info)
@@ -149,6 +151,7 @@ def _episode(env, policy, seed: int) -> dict:
         total += float(reward)
         steps += 1
         invalid += int(info["invalid_action"])
+        scores += 0.0 if info["invalid_action"] else float(info["potential"])
         if terminated or truncated:
             break
     return {
@@ -158,6 +161,7 @@ def _episode(env, policy, seed: int) -> dict:
         "correct_rate": info["correct_connections"] / max(1, info["n_connections"]),
         "length": steps,
         "return": total,
+        "potential_sum": scores,
         "dead_end": bool(info["dead_end"]),
         "invalid_share": invalid / steps,
         "final_state": info["state_id"],

@@ -1,0 +1,136 @@
+"""conformity-ivar: one furniture's own states divided by state, the states an agent meets,
+and the learned2d reward trained on them when no checkpoint is given."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from benchmark.registry import get_task
+from benchmark.tasks import OWN_DIVISION, OwnStates, own_state_division
+from builder.camera import view_azimuths
+from tests.builder.assets_path import ikea_assets
+
+
+def _own(data) -> tuple[OwnStates, str]:
+    st = data.states
+    fid = sorted(st["furniture_id"].unique())[0]
+    return OwnStates("own-test", fid), fid
+
+
+def test_division_is_seeded_disjoint_and_stratified(synthetic_data):
+    _, fid = _own(synthetic_data)
+    st = synthetic_data.states
+    div = own_state_division(st, fid)
+    mine = st[st["furniture_id"] == fid]
+    # every state but the complete one, exactly once
+    assert set(div.index) == set(mine.loc[mine["kind"] != "complete", "state_id"])
+    assert set(div) <= {name for name, _ in OWN_DIVISION}
+    assert div.equals(own_state_division(st.sample(frac=1.0, random_state=3), fid))
+    # per stratum the shares follow the bounds: within one state of 70/10/20
+    kinds = mine.set_index("state_id").loc[div.index]
+    for _, g in kinds.groupby(["kind", "n_placed"]):
+        n = len(g)
+        got = div.loc[g.index].value_counts()
+        for (name, upper), lower in zip(OWN_DIVISION, (0.0, 0.7, 0.8), strict=True):
+            assert abs(got.get(name, 0) - (upper - lower) * n) <= 1
+
+
+def test_pairs_label_correct_states_and_hold_states_out(synthetic_data):
+    task, fid = _own(synthetic_data)
+    st = synthetic_data.states.set_index("state_id")
+    div = own_state_division(synthetic_data.states, fid)
+    complete = st.index[(st["furniture_id"] == fid) & (st["kind"] == "complete")][0]
+    az = synthetic_data.views.set_index("view_id")["azimuth"]
+    seen: dict[str, set] = {}
+    for split in ("train", "validation", "test"):
+        f = task.build(synthetic_data, split)
+        kinds = st.loc[f["state_id"], "kind"].to_numpy()
+        pos = f["label"].to_numpy() == 1
+        assert pos.sum() == (~pos).sum() > 0
+        # positives: correct so far (complete or incomplete); negatives: misassembled
+        assert set(kinds[pos]) <= {"complete", "incomplete"} and complete in set(f["state_id"])
+        assert set(kinds[~pos]) == {"misassembled"}
+        own = set(f["state_id"]) - {complete}
+        assert (div.loc[sorted(own)] == split).all()
+        seen[split] = own
+        assert (f["furniture_id"] == fid).all() and f["pair_id"].is_unique
+        if split == "test":  # the test protocol's front views only
+            assert set(az.loc[f["view_id"]]) <= set(view_azimuths("test"))
+        assert f.equals(task.build(synthetic_data, split))  # deterministic
+    assert not (seen["train"] & seen["test"]) and not (seen["train"] & seen["validation"])
+
+
+def test_conformity_ivar_is_registered():
+    task = get_task("conformity-ivar")
+    assert isinstance(task, OwnStates) and task.furniture_id == "chair_ivar_0668"
+    assert get_task("assembly-thesis").reward_task == "conformity-ivar"
+    assert get_task("assembly").reward_task is None
+
+
+def _ivar():
+    from benchmark.envs import load
+
+    return load("chair_ivar_0668", ikea_assets())
+
+
+def test_successors_are_the_states_steps_reach():
+    from benchmark.envs import AssembleEnv
+
+    env = AssembleEnv(_ivar(), observe=("graph",))
+    env.reset(seed=0)
+    valid = env.valid_actions()
+    invalid = int(np.setdiff1d(np.arange(env.action_space.n), valid)[0])
+    got = env.successors([*valid[:5].tolist(), invalid])
+    assert got[-1] is None
+    for a, s in zip(valid[:5].tolist(), got[:5], strict=True):
+        env.reset(seed=0)
+        env.step(a)
+        assert env.state.id == s.id
+
+
+def test_reachable_states_hold_every_successor_of_correct_states():
+    from benchmark.envs import AssembleEnv
+    from benchmark.own_states import reachable_states
+
+    f = _ivar()
+    found = {s.id: s for s in reachable_states(f, episodes=3)}
+    assert sum(s.kind == "complete" for s in found.values()) == 1
+    # the seed state and each correct state one attach on: all their successors are there
+    env = AssembleEnv(f, observe=("graph",))
+    env.reset(seed=0)
+    first = env.valid_actions()
+    correct = [a for a, s in zip(first.tolist(), env.successors(first), strict=True)
+               if s.kind == "incomplete"]
+    assert correct
+    for path in [[], *([a] for a in correct)]:
+        env.reset(seed=0)
+        for a in path:
+            env.step(a)
+        valid = env.valid_actions()
+        assert all(s.id in found for s in env.successors(valid))
+    # the random episodes reach states with more misplaced parts than the dataset's two
+    assert max(len(s.wrong) for s in found.values()) > 2
+
+
+@pytest.mark.slow
+def test_assembly_thesis_trains_its_reward_model(smoke_dataset, tmp_path, capsys):
+    """No --reward-checkpoint: the model is trained on conformity-ivar, saved, and used."""
+    from benchmark.cli import main
+
+    out = tmp_path / "results"
+    rc = main(["evaluate", "--tasks", "assembly-thesis", "--baselines", "greedy-learned2d",
+               "--reward-model", "viewmatch", "--budget", "smoke", "--episodes", "1",
+               "--data", str(smoke_dataset), "--assets", str(ikea_assets()),
+               "--results", str(out), "--device", "cpu"])
+    assert rc == 0
+    rec = json.loads((out / "assembly-thesis__greedy-learned2d__seed0.json").read_text())
+    trained = rec["baseline_config"]["reward_training"]
+    assert trained["task"] == "conformity-ivar" and trained["model"] == "viewmatch"
+    assert (out / "models" / "conformity-ivar__viewmatch__seed0" / "model.pt").is_file()
+    assert rec["env"]["reward_kwargs"]["checkpoint"] == trained["checkpoint"]
+    conf = json.loads((out / "conformity-ivar__viewmatch__seed0.json").read_text())
+    assert conf["dataset"]["states_extended"]["added"] > 0
+    assert conf["metrics"]["auroc"]["value"] == trained["auroc"]["value"]
