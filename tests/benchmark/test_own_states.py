@@ -51,9 +51,15 @@ def test_pairs_label_correct_states_and_hold_states_out(synthetic_data):
         pos = f["label"].to_numpy() == 1
         assert pos.sum() == (~pos).sum() > 0
         # positives: correct so far (complete or incomplete); negatives: misassembled
-        assert set(kinds[pos]) <= {"complete", "incomplete"} and complete in set(f["state_id"])
+        assert set(kinds[pos]) <= {"complete", "incomplete"}
         assert set(kinds[~pos]) == {"misassembled"}
         own = set(f["state_id"]) - {complete}
+        # positives cycle through the complete state and the split's correct states
+        correct = {complete, *div.index[(div == split).to_numpy()
+                                        & (st.loc[div.index, "kind"] == "incomplete").to_numpy()]}
+        assert set(f.loc[pos, "state_id"]) <= correct
+        if pos.sum() >= len(correct):
+            assert set(f.loc[pos, "state_id"]) == correct
         assert (div.loc[sorted(own)] == split).all()
         seen[split] = own
         assert (f["furniture_id"] == fid).all() and f["pair_id"].is_unique
