@@ -16,7 +16,9 @@ class _Dummy(Baseline):
 
 
 def test_builtin_names():
-    assert TASKS.names() == ["assembly", "assembly-thesis", "conformity", "conformity-thesis"]
+    assert TASKS.names() == [
+        "assembly", "assembly-thesis", "conformity", "conformity-ivar", "conformity-thesis"
+    ]
     assert {"random-policy", "greedy-oracle3d", "greedy-learned2d", "ppo-oracle3d",
             "ppo-learned2d"} <= set(BASELINES.names())
     assert BASELINES.get("random-policy").task_kind == "assembly"
