@@ -32,11 +32,14 @@ EXAMPLES = """
 BIAS_LIMIT = 0.6
 
 
-def _open_data(path: str | None):
+def _open_data(path: str | None, assets: str | None = None):
     # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
-    from benchmark.data import BenchmarkData, find_dataset
+    from benchmark.data import ASSETS_MEMO, BenchmarkData, find_dataset
 
-    return BenchmarkData(path if path is not None else find_dataset())
+    data = BenchmarkData(path if path is not None else find_dataset())
+    if assets:  # tasks that extend the dataset from the meshes (conformity-ivar) read them
+        data.memo[ASSETS_MEMO] = assets
+    return data
 
 
 def _seeds(text: str) -> list[int]:
@@ -177,7 +180,7 @@ def _cmd_evaluate(args) -> int:
     results_dir = Path(args.results)
     records = []
     if conf_t:
-        data = _open_data(args.data)
+        data = _open_data(args.data, args.assets)
         if args.tasks is None:  # every task: those this dataset cannot serve are skipped
             # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
             from benchmark.registry import get_task
@@ -266,7 +269,7 @@ def _evaluate_assembly(args, tasks, policies, seeds, budget, device, results_dir
     train_reward = (not args.reward_checkpoint and getattr(
         get_baseline(args.reward_model), "trains", False) and any(
         getattr(get_baseline(p), "reward", None) == "learned2d" for p in policies))
-    data = _open_data(args.data) if train_reward else None
+    data = _open_data(args.data, args.assets) if train_reward else None
     trained: dict = {}
     out = []
     for t in tasks:

@@ -80,6 +80,12 @@ class Sample:
         return int(self.pair["label"])
 
 
+#: :attr:`BenchmarkData.memo` key of the IKEA assets folder a run was given (``--assets``),
+#: for tasks that extend the dataset from the meshes (``conformity-ivar``); absent: the
+#: assets are found as the builder finds them (``$ASSEMBLY2D_ASSETS``, then the cache).
+ASSETS_MEMO = "ikea-assets"
+
+
 class BenchmarkData(DatasetReader):
     """One built dataset version for the benchmark: a :class:`builder.reader.DatasetReader`
     plus :attr:`memo`, derived data keyed by its producer (task pair lists, baseline

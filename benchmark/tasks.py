@@ -61,7 +61,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from benchmark.data import BenchmarkData
+from benchmark.data import ASSETS_MEMO, BenchmarkData
 from benchmark.interfaces import PAIR_COLUMNS, Task  # noqa: F401 - re-exported
 from benchmark.registry import register_task
 from builder import schema
@@ -217,7 +217,9 @@ class OwnStates(Task):
             return data
         key = ("own-states", self.furniture_id)
         if key not in data.memo:
-            data.memo[key] = OwnStatesData(data.root, self.furniture_id)
+            data.memo[key] = OwnStatesData(
+                data.root, self.furniture_id, assets=data.memo.get(ASSETS_MEMO)
+            )
         return data.memo[key]
 
     def pairs(self, data: BenchmarkData, split: str):
