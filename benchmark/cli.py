@@ -189,6 +189,17 @@ def _cmd_evaluate(args) -> int:
             if skip:
                 log.warning("note: %s has no data for %s: skipped", data.root, ", ".join(skip))
             conf_t = [t for t in conf_t if t not in skip]
+            # tasks that extend the dataset from the meshes, where no IKEA assets are found
+            meshes = [t for t in conf_t if getattr(get_task(t), "needs_assets", False)]
+            if meshes:
+                # lazy: a subcommand's own dependencies: keeps the CLI's start-up fast
+                from builder import assets as assets_mod
+
+                try:
+                    assets_mod.resolve(args.assets)
+                except AssetError as exc:
+                    log.warning("note: %s: skipping %s", exc, ", ".join(meshes))
+                    conf_t = [t for t in conf_t if t not in meshes]
         preds = results_dir / "predictions" if args.save_predictions else None
         log.info("dataset %s %s (%s); tasks %s; baselines %s; seeds %s; budget %s; device %s",
                  data.name, data.version, data.root, ", ".join(conf_t), ", ".join(conf_b),

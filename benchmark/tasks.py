@@ -195,6 +195,8 @@ class OwnStates(Task):
     """One furniture's own states, held out by state (see the module docstring)."""
 
     kind = "conformity"
+    #: its pairs need the IKEA meshes (a defaulted ``--tasks`` skips it without them)
+    needs_assets = True
 
     def __init__(self, name: str, furniture_id: str):
         self.name = name
