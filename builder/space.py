@@ -142,12 +142,13 @@ class AssemblySpace:
         """``deviation(g, a, b) <= same_tol``, first on a few samples: a max over some
         already past the tolerance decides (most near-signature candidates differ)."""
         rep = self.rep_of[g]
-        rel = geometry.invert(rep_pose_b) @ rep_pose_a
-        pts = geometry.transform_points(rel, self.samples[rep])
-        q = self.queries[rep]
-        if len(pts) > 4 * _FEW and float(q.distance(pts[:_FEW]).max()) > self.same_tol:
-            return False
-        return float(q.distance(pts).max()) <= self.same_tol
+        few = self.samples[rep][:_FEW]
+        if len(self.samples[rep]) > 4 * _FEW:
+            rel = geometry.invert(rep_pose_b) @ rep_pose_a
+            pts = geometry.transform_points(rel, few)
+            if float(self.queries[rep].distance(pts).max()) > self.same_tol:
+                return False
+        return self.deviation(g, rep_pose_a, rep_pose_b) <= self.same_tol
 
     def _signature(self, g: int, rep_pose: np.ndarray) -> np.ndarray:
         """``(12,)``: world centroid and second-moment matrix of the rep at a pose.
@@ -613,6 +614,10 @@ class MemoizedSpace(AssemblySpace):
         if hit is None:
             hit = self._rel_dev[key] = super().deviation(g, rep_pose_a, rep_pose_b)
         return hit
+
+    def same_pose(self, g, rep_pose_a, rep_pose_b) -> bool:
+        # the memoized deviation first: the environment meets the same relative poses again
+        return self.deviation(g, rep_pose_a, rep_pose_b) <= self.same_tol
 
     def _deep_fraction(self, moving, pose_m, fixed, pose_f) -> float:
         """As :meth:`AssemblySpace._deep_fraction`, with the fixed part's box cached and
