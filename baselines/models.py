@@ -142,6 +142,22 @@ def load_state_dict(path: str | Path, what: str) -> dict:
     return state
 
 
+def save_artifacts(baseline, out_dir: str | Path, stem: str, record: dict,
+                   write_card) -> list[Path]:
+    """``models/<stem>/model.pt`` (unless ``baseline`` was loaded from one) and its model
+    card, ``write_card(path, baseline, record, checkpoint)``: a trained baseline's
+    :meth:`~benchmark.interfaces.Baseline.save_artifacts`."""
+    folder = Path(out_dir) / "models" / stem
+    written = []
+    if baseline.checkpoint_meta is None:
+        ckpt = baseline.save_checkpoint(folder / "model.pt")
+        written.append(ckpt)
+    else:
+        ckpt = Path(baseline.checkpoint_meta["path"])
+    written.append(write_card(folder / "README.md", baseline, record, ckpt))
+    return written
+
+
 def load_checkpoint(path: str | Path, fmt: str, version: int, key: str, what: str) -> dict:
     """A baseline's checkpoint (``--checkpoint``): format name and version checked.
 

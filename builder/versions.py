@@ -287,21 +287,25 @@ _RELEASE_2 = (
     "float32 rounding of grazing rays: {diff} States, views, point clouds and MCAP are "
     "{prev}'s byte for byte (USD layers carry the new version tag): MINOR version."
 )
-V1_2_0 = dataclasses.replace(
-    V1_1_0, version="1.2.0", release_date="2026-12-15", render_merge_faces=4096,
-    release_notes=_RELEASE_2.format(
-        prev="1.1.0",
-        diff="23 of 1.1.0's 22,504 pairs carry other values (outline_iou by at most "
-        "0.0003, line_f1 by at most 0.0012), no tier flag changed.",
-    ),
+
+
+def _faster(prev: VersionConfig, version: str, diff: str) -> VersionConfig:
+    """``prev`` drawn with one Embree scene per low-poly state (:data:`_RELEASE_2`)."""
+    return dataclasses.replace(
+        prev, version=version, release_date="2026-12-15", render_merge_faces=4096,
+        release_notes=_RELEASE_2.format(prev=prev.version, diff=diff),
+    )
+
+
+V1_2_0 = _faster(
+    V1_1_0, "1.2.0",
+    "23 of 1.1.0's 22,504 pairs carry other values (outline_iou by at most "
+    "0.0003, line_f1 by at most 0.0012), no tier flag changed.",
 )
-V2_2_0 = dataclasses.replace(
-    V2_1_0, version="2.2.0", release_date="2026-12-15", render_merge_faces=4096,
-    release_notes=_RELEASE_2.format(
-        prev="2.1.0",
-        diff="54 of 2.1.0's 134,706 pairs carry other values (outline_iou by at most "
-        "0.014, line_f1 by at most 0.005), no tier flag changed.",
-    ),
+V2_2_0 = _faster(
+    V2_1_0, "2.2.0",
+    "54 of 2.1.0's 134,706 pairs carry other values (outline_iou by at most "
+    "0.014, line_f1 by at most 0.005), no tier flag changed.",
 )
 VERSIONS: dict[str, VersionConfig] = {
     v.version: v

@@ -467,14 +467,9 @@ class ViewMatch(Baseline):
     def save_artifacts(self, out_dir: str | Path, stem: str, record: dict) -> list[Path]:
         """``models/<stem>/model.pt`` (unless loaded from one) and its model card."""
         # lazy: torch is heavy; only code that builds a model imports it
+        from baselines import models
+
+        # lazy: torch is heavy; only code that builds a model imports it
         from baselines.viewmatch.model_card import write_model_card
 
-        folder = Path(out_dir) / "models" / stem
-        written = []
-        if self.checkpoint_meta is None:
-            ckpt = self.save_checkpoint(folder / "model.pt")
-            written.append(ckpt)
-        else:
-            ckpt = Path(self.checkpoint_meta["path"])
-        written.append(write_model_card(folder / "README.md", self, record, ckpt))
-        return written
+        return models.save_artifacts(self, out_dir, stem, record, write_model_card)
