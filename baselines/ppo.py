@@ -73,6 +73,9 @@ class _PPO(Policy):
         from stable_baselines3.common.callbacks import BaseCallback
 
         # lazy: optional extra 'rl'
+        from stable_baselines3.common.logger import Logger
+
+        # lazy: optional extra 'rl'
         from stable_baselines3.common.monitor import Monitor
 
         # lazy: optional extra 'rl'
@@ -108,6 +111,9 @@ class _PPO(Policy):
                     "net_arch": {"pi": [128], "vf": [128]},
                 },
             )
+            # a logger of our own: SB3's default makes an empty SB3-<date> folder in the
+            # system temp dir on every learn(), outside any output folder
+            self.model.set_logger(Logger(None, []))
             with warnings.catch_warnings():
                 # tqdm.rich, which SB3's bar uses, calls itself experimental
                 warnings.filterwarnings("ignore", message=".*rich is experimental.*")

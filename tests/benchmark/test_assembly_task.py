@@ -132,7 +132,13 @@ def test_bench_env_learned2d_reward_options(capsys):
 
 
 @pytest.mark.slow
-def test_ppo_smoke_trains_and_acts(tmp_path, capsys):
+def test_ppo_smoke_trains_and_acts(tmp_path, capsys, monkeypatch):
+    # nothing outside the results: SB3's default logger makes a folder in the temp dir
+    # on every learn()
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    monkeypatch.setattr("tempfile.tempdir", str(scratch))
+    monkeypatch.delenv("SB3_LOGDIR", raising=False)
     rec = assembly_tasks.run_one("assembly-thesis", "ppo-oracle3d", 0, SMOKE, "cpu", assets=ASSETS,
                            furniture=["chair_bernhard_0146"], episodes=2, results_dir=tmp_path)
     validate(rec, "ppo")
@@ -140,6 +146,7 @@ def test_ppo_smoke_trains_and_acts(tmp_path, capsys):
     assert cfg["training"]["timesteps"] == 1024 and cfg["training"]["episodes"] > 100
     assert rec["metrics"]["invalid_rate"]["value"] == 0.0  # the mask reaches the policy
     assert rec["timings"]["fit_s"] > 0
+    assert not list(scratch.glob("SB3-*"))  # (torch may keep its compile cache there)
     # the trained policy is saved under the results; --checkpoint reloads it, no training
     saved = tmp_path / "models" / "assembly-thesis__ppo-oracle3d__seed0" / "chair_bernhard_0146.zip"
     assert cfg["checkpoint"] == saved.relative_to(tmp_path).as_posix() and saved.is_file()
