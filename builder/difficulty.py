@@ -330,6 +330,8 @@ def mine_subtle(
     max_candidates: int,
     azimuths_per_state: int,
     views_per_state: int = 2,
+    stop_after: int = 0,
+    min_rate: float = 0.0,
 ) -> list[Mined]:
     """Up to ``quota`` subtle (state, view) negatives, spread evenly over :func:`stratum`.
 
@@ -346,6 +348,11 @@ def mine_subtle(
     max_candidates : int
         States tried at most (each at ``azimuths_per_state`` random views, at most
         ``views_per_state`` of them kept).
+    stop_after, min_rate : int, float
+        Give up once ``stop_after`` states (> 0) were tried and fewer than
+        ``min_rate`` subtle negatives per state tried were found: a furniture with
+        nothing inside its outline (a stool, a table) would otherwise spend its whole
+        ``max_candidates`` on a handful.
     """
     if quota <= 0 or not pool or not views:
         return []
@@ -375,6 +382,8 @@ def mine_subtle(
                 break
             for k in active:
                 share[k] = quota
+        if stop_after > 0 and tried >= stop_after and len(found) < min_rate * tried:
+            break
         for k in active:
             if len(found) >= quota or tried >= max_candidates:
                 break

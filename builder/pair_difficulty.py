@@ -90,6 +90,7 @@ class UnitTiers:
             max_candidates=self.cfg.mine_candidates_per_subtle[self.spec.split] * quota,
             azimuths_per_state=self.cfg.mine_azimuths_per_state,
             views_per_state=self.cfg.mine_views_per_state,
+            stop_after=self.cfg.mine_stop_after, min_rate=self.cfg.mine_min_rate,
         )
         regular = {(s.id, v) for s, v in self.own}
         kept = {s.id: s for s in e.states}

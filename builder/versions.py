@@ -59,6 +59,10 @@ class VersionConfig:
     mine_azimuths_per_state: int = 4
     #: subtle views kept per mined state at most
     mine_views_per_state: int = 3
+    #: mining gives up on a furniture once this many states were tried (0: never) and
+    #: fewer than ``mine_min_rate`` subtle negatives per state tried were found
+    mine_stop_after: int = 0
+    mine_min_rate: float = 0.0
     #: drawings of posed states (the tiers' measures and mining) come from one Embree
     #: scene of the state's triangles when it has at most this many, else from one scene
     #: per part (0, up to 1.1.0 and 2.1.0: always per part). The two agree up to float32
@@ -96,7 +100,7 @@ class VersionConfig:
 
 
 #: :class:`VersionConfig` fields added after 2.1.0, recorded only when not at their default.
-LATE_VERSION_FIELDS = ("render_merge_faces",)
+LATE_VERSION_FIELDS = ("render_merge_faces", "mine_stop_after", "mine_min_rate")
 
 
 def _ikea(split_table: dict[str, dict[str, list[str]]]) -> tuple[FurnitureSpec, ...]:
@@ -307,11 +311,54 @@ V2_2_0 = _faster(
     "54 of 2.1.0's 134,706 pairs carry other values (outline_iou by at most "
     "0.014, line_f1 by at most 0.005), no tier flag changed.",
 )
+#: 1.3.0 / 2.3.0: more subtle negatives on test for the same build time. Mining gives up
+#: on a furniture once 200 states were tried with too few subtle negatives found per
+#: state tried (measured, 2.2.0's settings: a generated stool or table found 0 in
+#: 900 tries, 0.9-2.9 s each; version 1's table_dalom_0267 1 in 1,800, 3.3 s), and the
+#: test quota grows where the states are there (version 1: bookcase_hensvik_0565 met
+#: its quota of 300 after 695 of its 21,826 states; version 2: generated cabinets met
+#: 60 after ~140 states).
+_RELEASE_3 = (
+    "More subtle negatives on test: up to {quota} mined per test furniture (was {was}; "
+    "{tries} states tried per negative wanted, was {was_tries}: at most {cap} states, was "
+    "{was_cap}), and a furniture's mining stops once 200 states were tried with fewer "
+    "than {rate} "
+    "subtle negatives found per state tried (a furniture with nothing inside its "
+    "outline, such as a stool or a table, no longer spends its whole search on a handful). "
+    "Tiers unchanged (subtle: outline_iou >= 0.95, line_f1 <= 0.9). States, views, point "
+    "clouds, USD and MCAP of {prev}'s capped states and its regular pairs (ids, views, "
+    "labels, kinds, hard, outline_iou, line_f1, chamfer, subtle, ambiguous) are "
+    "unchanged; the mined pairs, and the mined states beyond the cap, are mined anew "
+    "(train and validation mine as before, except where the stop applies): MINOR version."
+)
+
+
+def _more_mined(prev: VersionConfig, version: str, test_quota: int, test_tries: int,
+                min_rate: float) -> VersionConfig:
+    """``prev`` with the early stop of :data:`_RELEASE_3` (``min_rate``) and a larger test
+    quota (``test_tries`` states tried per subtle negative wanted)."""
+    was = prev.mined_subtle_per_furniture["test"]
+    tries = prev.mine_candidates_per_subtle["test"]
+    return dataclasses.replace(
+        prev, version=version, release_date="2026-12-15",
+        release_notes=_RELEASE_3.format(
+            quota=test_quota, was=was, prev=prev.version, tries=test_tries, was_tries=tries,
+            cap=test_quota * test_tries, was_cap=was * tries, rate=min_rate),
+        mined_subtle_per_furniture={**prev.mined_subtle_per_furniture, "test": test_quota},
+        mine_candidates_per_subtle={**prev.mine_candidates_per_subtle, "test": test_tries},
+        mine_stop_after=200, mine_min_rate=min_rate,
+    )
+
+
+# version 1's test chair and tables find 4 and 3 in their first 200 states (50 and 52 in
+# 2,160): 0.01 keeps them; version 2's generated benches and chairs (12-16 in 900) stop
+V1_3_0 = _more_mined(V1_2_0, "1.3.0", 360, 6, 0.01)
+V2_3_0 = _more_mined(V2_2_0, "2.3.0", 120, 7, 0.02)
 VERSIONS: dict[str, VersionConfig] = {
     v.version: v
     for v in (
-        V1_0_0, V1_1_0, V1_2_0,
-        dataclasses.replace(_V2_0_0, superseded_by="2.1.0"), V2_1_0, V2_2_0,
+        V1_0_0, V1_1_0, V1_2_0, V1_3_0,
+        dataclasses.replace(_V2_0_0, superseded_by="2.1.0"), V2_1_0, V2_2_0, V2_3_0,
     )
 }
 

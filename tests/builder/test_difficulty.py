@@ -129,3 +129,42 @@ def test_packed_comparison_gives_the_floats_of_compare(bookcase):
     blank = np.full((64, 64), 255, np.uint8)
     packed = difficulty.PackedDrawing.of(blank)
     assert difficulty.compare_packed(packed, packed) == difficulty.compare(blank, blank)
+
+
+def _mine(bookcase, pool_poses, **kw):
+    """mine_subtle over ``pool_poses`` (incomplete states) at views 0 and 20 deg;
+    returns (found, states tried)."""
+    from types import SimpleNamespace
+
+    f, drawer = bookcase
+    complete = {p.index: p.target for p in f.parts}
+    views = [0.0, 20.0]
+    refs = {v: difficulty.Drawing.of(_draw(drawer, complete, az)) for v, az in enumerate(views)}
+    cheap = {v: drawer.cheap_outline(complete, az) for v, az in enumerate(views)}
+    pool = [SimpleNamespace(kind="incomplete", errors=(), n_placed=len(p)) for p in pool_poses]
+    tried = []
+
+    def to_poses(i):
+        tried.append(i)
+        return pool_poses[i]
+
+    found = difficulty.mine_subtle(
+        drawer, pool, to_poses, views, refs, cheap, quota=5, tiers=difficulty.Tiers(),
+        rng=np.random.default_rng(0), max_candidates=len(pool), azimuths_per_state=2, **kw)
+    return found, len(tried)
+
+
+def test_mining_gives_up_on_a_furniture_without_subtle_states(bookcase):
+    f, _ = bookcase
+    complete = {p.index: p.target for p in f.parts}
+    # the bottom board alone (the outline shows it) 40 times: nothing to find
+    hopeless = [{2: complete[2]}] * 40
+    found, tried = _mine(bookcase, hopeless)
+    assert found == [] and tried == 40  # without a stop: every state tried
+    found, tried = _mine(bookcase, hopeless, stop_after=10, min_rate=0.1)
+    assert found == [] and tried == 10
+    # the shelf missing (subtle from the front) is still found under the stop rule
+    shelf = [{i: p for i, p in complete.items() if i != SHELF}]
+    found, tried = _mine(bookcase, shelf * 3 + hopeless, stop_after=10, min_rate=0.1)
+    assert len(found) >= 3 and all(m.pool_index < 3 for m in found)
+    assert all(difficulty.Tiers().subtle(m.outline_iou, m.line_f1) for m in found)

@@ -367,7 +367,7 @@ def test_cli_bench_build_keeps_the_dataset_and_names_its_manifest(tmp_path):
              "--build-profile", "smoke", "--workers", "1", "--build-keep", str(keep))
     assert r.returncode == 0, r.stderr
     figures = json.loads(r.stdout.strip().splitlines()[-1])
-    manifest = keep / "assembly2d" / "2.2.0+smoke" / "MANIFEST"
+    manifest = keep / "assembly2d" / "2.3.0+smoke" / "MANIFEST"
     assert figures["build_manifest_sha256"] == hashlib.sha256(manifest.read_bytes()).hexdigest()
     assert figures["build_cpu_s"] > 0 and figures["build_wall_s"] > 0
 

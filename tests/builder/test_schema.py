@@ -52,8 +52,9 @@ def test_superseded_versions_point_to_their_successor():
     from builder import versions
     from builder.errors import ConfigError
 
-    assert versions.resolve(1).version == "1.2.0" and versions.resolve(2).version == "2.2.0"
+    assert versions.resolve(1).version == "1.3.0" and versions.resolve(2).version == "2.3.0"
     assert versions.resolve("1.1").version == "1.1.0"  # still builds
+    assert versions.resolve("1.2").version == "1.2.0"
     for old, new in (("1.0.0", "1.1.0"), ("2.0", "2.1.0")):
         with pytest.raises(ConfigError, match=f"superseded by {new}"):
             versions.resolve(old)
@@ -80,5 +81,33 @@ def test_a_late_version_field_leaves_older_configs_and_fingerprints_as_they_were
         same = dataclasses.replace(
             b, version=a.version, release_date=a.release_date,
             release_notes=a.release_notes, render_merge_faces=0,
+        )
+        assert same == a
+        for name in ("mine_stop_after", "mine_min_rate"):
+            assert name not in a.to_dict() and name not in b.to_dict()
+
+
+def test_the_mining_stop_of_1_3_0_and_2_3_0_changes_only_the_test_mining():
+    """1.3.0 / 2.3.0: 1.2.0 / 2.2.0 with the mining stop and more test mining, nothing else
+    (so every capped state and regular pair, and train and validation mining, are kept)."""
+    import dataclasses
+
+    from builder import versions
+
+    for old, new in (("1.2.0", "1.3.0"), ("2.2.0", "2.3.0")):
+        a, b = versions.VERSIONS[old], versions.VERSIONS[new]
+        assert b.to_dict()["mine_stop_after"] == 200 and 0 < b.to_dict()["mine_min_rate"] <= 0.02
+        assert b.mined_subtle_per_furniture["test"] > a.mined_subtle_per_furniture["test"]
+        for split in ("train", "validation"):
+            assert b.mined_subtle_per_furniture[split] == a.mined_subtle_per_furniture[split]
+            assert b.mine_candidates_per_subtle[split] == a.mine_candidates_per_subtle[split]
+            # the stop is first checked after 200 tries: train and validation try fewer
+            assert (b.mined_subtle_per_furniture[split] * b.mine_candidates_per_subtle[split]
+                    <= b.mine_stop_after)
+        same = dataclasses.replace(
+            b, version=a.version, release_date=a.release_date, release_notes=a.release_notes,
+            mine_stop_after=0, mine_min_rate=0.0,
+            mined_subtle_per_furniture=a.mined_subtle_per_furniture,
+            mine_candidates_per_subtle=a.mine_candidates_per_subtle,
         )
         assert same == a
