@@ -11,6 +11,11 @@ concatenated with the neighbour's previous feature. Two such layers, then shared
 PointNet layers and a max pool over points give one 512-d vector per cloud. Plain
 torch (``torch.cdist`` + ``topk`` for the kNN graph, advanced indexing to gather):
 PyG's ``knn_graph`` needs the compiled ``torch-cluster`` extension.
+
+The layers compute that function, with the parameters of the straightforward modules
+(checkpoints load unchanged), in fewer passes over the (b, n, k, .) pair tensors: see
+:class:`PPFConv` and :func:`max_over_points_of_linear`; ``tests/baselines/test_encoders.py``
+checks outputs and gradients against the straightforward formulation.
 """
 
 from __future__ import annotations
@@ -100,12 +105,107 @@ def point_pair_features(
     )
 
 
+def max_along_1(y: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """``y.max(dim=1)`` of a contiguous (a, m, c) tensor: values and indices (a, c).
+
+    As a channels-last ``max_pool2d`` with a (m, 1) window: its CPU kernel compares
+    whole channel rows at once (vectorized), ~8x faster than ``max``'s per-element loop
+    over a middle axis. The same values and the same index, the first maximal one (a
+    NaN's index where there is a NaN, the last NaN where ``max`` gives the first).
+    """
+    a, m, c = y.shape
+    x = y.view(a, m, 1, c).permute(0, 3, 1, 2)  # (a, c, m, 1) in channels-last strides
+    vals, idx = torch.nn.functional.max_pool2d(x, (m, 1), return_indices=True)
+    return vals.view(a, c), idx.view(a, c)
+
+
+def _grad_wanted(*tensors: torch.Tensor) -> bool:
+    return torch.is_grad_enabled() and any(t.requires_grad for t in tensors)
+
+
+def max_over_points_of_linear(z: torch.Tensor, lin: nn.Linear) -> torch.Tensor:
+    """``lin(z).max(dim=1).values`` for ``z`` (b, n, d): the same values and gradients.
+
+    * The bias is added after the max: ``max_j (y_j + b) = max_j y_j + b`` per channel,
+      exactly so in floats too (rounding ``y + b`` is monotone in ``y``).
+    * The max's gradient reaches one point per cloud and output channel, so the linear's
+      backward needs only those rows: the argmax is taken without autograd, the pooled
+      rows are gathered (b, out, d) and their outputs recomputed as dot products, whose
+      gradients are the dense backward's restricted to its non-zero terms (``1/n`` of
+      the work: 512 rows of 256 x 512 for the point network's last layer). The values
+      are the full product's max, bit for bit (the recomputed part enters as
+      ``sel - sel.detach()``, an exact zero that carries the gradient).
+    * Without gradients: ``amax``, the same values.
+    """
+    w = lin.weight
+    if not _grad_wanted(z, w):
+        out = (z @ w.T).amax(dim=1)
+    else:
+        with torch.no_grad():
+            vals, idx = max_along_1(z @ w.T)  # (b, out): first maximal point, as max()
+        sel = torch.einsum("bcd,cd->bc", gather_points(z, idx), w)
+        out = vals + (sel - sel.detach())
+    return out + lin.bias if lin.bias is not None else out
+
+
+def _pair_preactivation(p, wp, bp, per_point, rows):
+    """``h = per_point[rows] + p W_p^T`` (``bp + p W_p^T`` without per-point features)."""
+    if per_point is None:
+        return torch.addmm(bp, p, wp.T)
+    h = per_point.index_select(0, rows)
+    return h.addmm_(p, wp.T)
+
+
+class _PairMLPMax(torch.autograd.Function):
+    """``max_j relu(h_ij) W_o^T`` over each point's ``k`` pairs, ``h`` as
+    :func:`_pair_preactivation`; its backward is autograd's for these ops (the max's
+    scatter into zeros, the linear's and ReLU's backward, ``index_select``'s
+    ``index_add_``), computed with two (m k, hidden) buffers instead of five: the
+    pre-activation is rectified in place, the max's scatter reuses the product's
+    storage, the ReLU's backward writes into the gradient it masks.
+    """
+
+    @staticmethod
+    def forward(ctx, p, wp, bp, per_point, rows, wo, k):
+        r = _pair_preactivation(p, wp, bp, per_point, rows).clamp_min_(0)
+        y = r @ wo.T
+        vals, arg = max_along_1(y.view(-1, k, y.shape[1]))  # first maximal pair
+        ctx.save_for_backward(p, wp, wo, r, arg, rows)
+        ctx.buffer, ctx.k = y, k  # storage only: overwritten by every backward
+        ctx.pp_shape = None if per_point is None else per_point.shape
+        return vals
+
+    @staticmethod
+    def backward(ctx, g):
+        p, wp, wo, r, arg, rows = ctx.saved_tensors
+        need = ctx.needs_input_grad
+        c = wo.shape[0]
+        grad = ctx.buffer.view(-1, ctx.k, c).zero_()
+        grad = grad.scatter_(1, arg.unsqueeze(1), g.unsqueeze(1)).view(-1, c)
+        g_wo = grad.T @ r if need[5] else None
+        grad_h = grad @ wo
+        torch.ops.aten.threshold_backward.grad_input(grad_h, r, 0, grad_input=grad_h)
+        g_p = grad_h @ wp if need[0] else None
+        g_wp = grad_h.T @ p if need[1] else None
+        g_bp = grad_h.sum(0) if need[2] else None
+        g_pp = (grad_h.new_zeros(ctx.pp_shape).index_add_(0, rows, grad_h)
+                if need[3] else None)
+        return g_p, g_wp, g_bp, g_pp, None, g_wo, None
+
+
 class PPFConv(nn.Module):
     """``x'_i = max_{j in N(i)} h([x_j, ppf(i, j)])`` with ``h`` a 2-layer MLP.
 
-    The first linear layer of ``h`` is split into a per-point part (on ``x``, computed
-    once per point, then gathered) and a per-pair part (on ``ppf``): the same function
-    as the linear layer on the concatenation, ``k`` times cheaper.
+    Computed as the same function, in fewer passes over the (b, n, k, hidden) pair
+    tensors: the first linear layer of ``h`` is split into a per-point part (on ``x``,
+    with the layer's bias: computed once per point, then gathered) and a per-pair part
+    (on ``ppf``, accumulated in place into the gathered rows); the second layer's bias
+    is added after the max (exact: see :func:`max_over_points_of_linear`); with
+    gradients, the pair MLP and its max are one autograd function
+    (:class:`_PairMLPMax`) that needs fewer pair buffers, without them the max is
+    ``amax``. The straightforward formulation (one linear layer on the concatenation
+    ``[x_j, ppf]``, ReLU, linear, max) is the reference of
+    ``tests/baselines/test_encoders.py``, for the outputs and the gradients.
     """
 
     def __init__(self, in_channels: int, hidden: int, out_channels: int):
@@ -116,11 +216,23 @@ class PPFConv(nn.Module):
 
     def forward(self, x: torch.Tensor | None, ppf: torch.Tensor, idx: torch.Tensor):
         """``x`` (b, n, c) or None, ``ppf`` (b, n, k, 4), ``idx`` (b, n, k) -> (b, n, out)."""
-        h = self.lin_ppf(ppf)
-        if self.lin_x is not None:
-            h = h + gather_points(self.lin_x(x), idx)
-        # max() with indices: its backward is a scatter, far cheaper than amax()'s
-        return self.lin_out(torch.relu(h)).max(dim=2).values
+        b, n, k, _ = ppf.shape
+        p = ppf.reshape(b * n * k, 4)
+        wp, bp = self.lin_ppf.weight, self.lin_ppf.bias
+        per_point = rows = None
+        if self.lin_x is not None:  # (x W_x^T + b)_j + ppf W_p^T: per point, k times cheaper
+            per_point = torch.addmm(bp, x.reshape(b * n, -1), self.lin_x.weight.T)
+            rows = (idx + (torch.arange(b, device=idx.device) * n).view(b, 1, 1)).reshape(-1)
+            bp = None
+        wo = self.lin_out.weight
+        if _grad_wanted(p, wp, wo, *(t for t in (bp, per_point) if t is not None)):
+            out = _PairMLPMax.apply(p, wp, bp, per_point, rows, wo, k)
+        else:
+            r = _pair_preactivation(p, wp, bp, per_point, rows).clamp_min_(0)
+            out = (r @ wo.T).view(-1, k, wo.shape[0]).amax(dim=1)
+        if self.lin_out.bias is not None:
+            out = out + self.lin_out.bias
+        return out.view(b, n, -1)
 
 
 class PPFNet(nn.Module):
@@ -187,4 +299,5 @@ class PPFNet(nn.Module):
         x = torch.relu(self.conv2(x, ppf, idx))
         # max over points, then the last ReLU: the same values as ReLU then max (ReLU is
         # monotone), without a ReLU and its backward on every point's 512 features
-        return torch.relu(self.pointnet[:-1](x).max(dim=1).values)
+        z = self.pointnet[1](self.pointnet[0](x))
+        return torch.relu(max_over_points_of_linear(z, self.pointnet[2]))

@@ -110,3 +110,103 @@ def test_ppfnet_pools_before_its_last_relu_with_the_same_result():
     x = torch.relu(enc.conv2(torch.relu(enc.conv1(None, g["ppf"], g["idx"])), g["ppf"], g["idx"]))
     with torch.no_grad():
         assert torch.equal(enc(p, q), enc.pointnet(x).max(dim=1).values)
+
+
+# ------------------------------------------------------- PPFNet against its definition
+#: PPFNet's state dict as checkpoints of the straightforward module hold it (k 16).
+PPFNET_STATE = {
+    "conv1.lin_ppf.weight": (32, 4), "conv1.lin_ppf.bias": (32,),
+    "conv1.lin_out.weight": (32, 32), "conv1.lin_out.bias": (32,),
+    "conv2.lin_x.weight": (32, 32),
+    "conv2.lin_ppf.weight": (32, 4), "conv2.lin_ppf.bias": (32,),
+    "conv2.lin_out.weight": (32, 32), "conv2.lin_out.bias": (32,),
+    "pointnet.0.weight": (128, 32), "pointnet.0.bias": (128,),
+    "pointnet.2.weight": (512, 128), "pointnet.2.bias": (512,),
+}
+
+
+def _reference_ppfnet(state, ppf, idx):
+    """PPFNet as defined, from a state dict: each PPF layer one linear layer on the
+    concatenation ``[x_j, ppf(i, j)]`` of every pair, ReLU, linear (bias included),
+    max over the pairs; ReLU; PointNet layers, ReLU, max over the points."""
+    f = torch.nn.functional
+    b = torch.arange(idx.shape[0]).view(-1, 1, 1)
+
+    def conv(name, x):
+        w = state[f"{name}.lin_ppf.weight"]
+        feats = ppf
+        if x is not None:  # the neighbour's feature, gathered for every pair
+            feats = torch.cat([x[b, idx], ppf], dim=-1)
+            w = torch.cat([state[f"{name}.lin_x.weight"], w], dim=1)
+        h = torch.relu(f.linear(feats, w, state[f"{name}.lin_ppf.bias"]))
+        y = f.linear(h, state[f"{name}.lin_out.weight"], state[f"{name}.lin_out.bias"])
+        return y.max(dim=2).values
+
+    x = torch.relu(conv("conv1", None))
+    x = torch.relu(conv("conv2", x))
+    z = torch.relu(f.linear(x, state["pointnet.0.weight"], state["pointnet.0.bias"]))
+    z = torch.relu(f.linear(z, state["pointnet.2.weight"], state["pointnet.2.bias"]))
+    return z.max(dim=1).values
+
+
+def _random_state(seed):
+    g = torch.Generator().manual_seed(seed)
+    return {k: (torch.randn(s, generator=g) / (s[-1] ** 0.5 if len(s) == 2 else 4))
+            for k, s in PPFNET_STATE.items()}
+
+
+@pytest.mark.parametrize("k,duplicates", [(16, False), (12, False), (8, True)])
+def test_ppfnet_equals_its_straightforward_formulation(k, duplicates):
+    """The reformulated PPFNet (per-point part gathered, biases after the max, fused
+    pair MLP, sparse backward of the pooled layer) loads a checkpoint of the old module
+    (same keys and shapes) and computes the same features and the same gradients, as
+    the straightforward formulation does from that checkpoint."""
+    p, q = _cloud(96, seed=k)
+    if duplicates:  # exact ties in the max over pairs and over points
+        dup = torch.arange(0, 90, 7)
+        p[:, dup + 1], q[:, dup + 1] = p[:, dup], q[:, dup]
+    state = _random_state(k)
+    net = PPFNet(k=k)
+    assert {n: tuple(v.shape) for n, v in net.state_dict().items()} == PPFNET_STATE
+    net.load_state_dict(state, strict=True)
+    ref_state = {n: v.clone().requires_grad_(True) for n, v in state.items()}
+    g = net.geometry(p, q)
+    want = _reference_ppfnet(ref_state, g["ppf"], g["idx"])
+    got = net(p, q, g)
+    assert got.shape == want.shape == (2, 512)
+    torch.testing.assert_close(got, want, rtol=1e-5, atol=1e-5)
+    # a loss that weighs every output differently: a wrong gradient cannot cancel out
+    wts = torch.randn(2, 512, generator=torch.Generator().manual_seed(1))
+    (want * wts).sum().backward()
+    (got * wts).sum().backward()
+    for name, param in net.named_parameters():
+        ref = ref_state[name].grad
+        assert ref.abs().sum() > 0, name  # the case exercises every parameter
+        torch.testing.assert_close(param.grad, ref, rtol=1e-4, atol=1e-5, msg=name)
+    with torch.no_grad():  # inference (amax, no autograd functions): the same values
+        assert torch.equal(net(p, q, g), got.detach())
+
+
+def test_ppfnet_gradient_reaches_the_inputs_features_like_autograd():
+    """The fused pair function's gradients with respect to its per-pair inputs too."""
+    enc = PPFNet(k=8)
+    p, q = _cloud(48)
+    g = enc.geometry(p, q)
+    ppf = g["ppf"].clone().requires_grad_(True)
+    x = torch.randn(2, 48, 32, requires_grad=True)
+    ref_state = {n: v.detach() for n, v in enc.state_dict().items()}
+    f = torch.nn.functional
+    b = torch.arange(2).view(-1, 1, 1)
+    h = torch.relu(f.linear(torch.cat([x[b, g["idx"]], ppf], -1),
+                            torch.cat([ref_state["conv2.lin_x.weight"],
+                                       ref_state["conv2.lin_ppf.weight"]], 1),
+                            ref_state["conv2.lin_ppf.bias"]))
+    want = f.linear(h, ref_state["conv2.lin_out.weight"],
+                    ref_state["conv2.lin_out.bias"]).max(dim=2).values
+    got = enc.conv2(x, ppf, g["idx"])
+    torch.testing.assert_close(got, want, rtol=1e-5, atol=1e-5)
+    wts = torch.randn(want.shape, generator=torch.Generator().manual_seed(2))
+    gx_want, gp_want = torch.autograd.grad((want * wts).sum(), [x, ppf])
+    gx, gp = torch.autograd.grad((got * wts).sum(), [x, ppf])
+    torch.testing.assert_close(gx, gx_want, rtol=1e-4, atol=1e-5)
+    torch.testing.assert_close(gp, gp_want, rtol=1e-4, atol=1e-5)
