@@ -186,7 +186,7 @@ class _PairMLPMax(torch.autograd.Function):
         grad_h = grad @ wo
         torch.ops.aten.threshold_backward.grad_input(grad_h, r, 0, grad_input=grad_h)
         g_p = grad_h @ wp if need[0] else None
-        g_wp = grad_h.T @ p if need[1] else None
+        g_wp = (p.T @ grad_h).T if need[1] else None  # ~2x faster than grad_h.T @ p
         g_bp = grad_h.sum(0) if need[2] else None
         g_pp = (grad_h.new_zeros(ctx.pp_shape).index_add_(0, rows, grad_h)
                 if need[3] else None)
