@@ -160,9 +160,9 @@ class _PairMLPMax(torch.autograd.Function):
     """``max_j relu(h_ij) W_o^T`` over each point's ``k`` pairs, ``h`` as
     :func:`_pair_preactivation`; its backward is autograd's for these ops (the max's
     scatter into zeros, the linear's and ReLU's backward, ``index_select``'s
-    ``index_add_``), computed with two (m k, hidden) buffers instead of five: the
-    pre-activation is rectified in place, the max's scatter reuses the product's
-    storage, the ReLU's backward writes into the gradient it masks.
+    ``index_add_``), computed with three (m k, hidden) buffers where autograd makes six
+    to eight: the pre-activation is rectified in place, the max's scatter reuses the
+    product's storage, the ReLU's backward writes into the gradient it masks.
     """
 
     @staticmethod
