@@ -46,9 +46,16 @@ def gather_points(x: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
     """
     b, n, c = x.shape
     # index_select on the flattened points: ~2x faster than advanced indexing on CPU
-    offset = (torch.arange(b, device=x.device) * n).view(b, *([1] * (idx.dim() - 1)))
-    flat = (idx + offset).reshape(-1)
+    flat = flat_point_indices(idx, n)
     return x.reshape(b * n, c).index_select(0, flat).view(*idx.shape, c)
+
+
+def flat_point_indices(idx: torch.Tensor, n: int) -> torch.Tensor:
+    """``(b * ...,) int64``: per-cloud indices ``idx`` (b, ...) into the ``n`` points of
+    each cloud, as row indices of the clouds' points stacked as one (b * n, c) matrix."""
+    b = idx.shape[0]
+    offset = (torch.arange(b, device=idx.device) * n).view(b, *([1] * (idx.dim() - 1)))
+    return (idx + offset).reshape(-1)
 
 
 @torch.no_grad()
@@ -222,7 +229,7 @@ class PPFConv(nn.Module):
         per_point = rows = None
         if self.lin_x is not None:  # (x W_x^T + b)_j + ppf W_p^T: per point, k times cheaper
             per_point = torch.addmm(bp, x.reshape(b * n, -1), self.lin_x.weight.T)
-            rows = (idx + (torch.arange(b, device=idx.device) * n).view(b, 1, 1)).reshape(-1)
+            rows = flat_point_indices(idx, n)
             bp = None
         wo = self.lin_out.weight
         if _grad_wanted(p, wp, wo, *(t for t in (bp, per_point) if t is not None)):
@@ -299,5 +306,5 @@ class PPFNet(nn.Module):
         x = torch.relu(self.conv2(x, ppf, idx))
         # max over points, then the last ReLU: the same values as ReLU then max (ReLU is
         # monotone), without a ReLU and its backward on every point's 512 features
-        z = self.pointnet[1](self.pointnet[0](x))
-        return torch.relu(max_over_points_of_linear(z, self.pointnet[2]))
+        z = self.pointnet[:-2](x)
+        return torch.relu(max_over_points_of_linear(z, self.pointnet[-2]))
