@@ -287,7 +287,7 @@ V2_1_0 = _relayout(
 _RELEASE_2 = (
     "Faster builds: the drawings of posed states behind the difficulty measures (own and "
     "mined negatives' outline_iou and line_f1) come from one Embree scene of the state's "
-    "triangles when it has at most 4,096 (was: one scene per part). The two differ only in "
+    "triangles when it has at most {merge:,} (was: one scene per part). The two differ only in "
     "float32 rounding of grazing rays: {diff} States, views, point clouds and MCAP are "
     "{prev}'s byte for byte (USD layers carry the new version tag): MINOR version."
 )
@@ -295,9 +295,10 @@ _RELEASE_2 = (
 
 def _faster(prev: VersionConfig, version: str, diff: str) -> VersionConfig:
     """``prev`` drawn with one Embree scene per low-poly state (:data:`_RELEASE_2`)."""
+    merge = 4096
     return dataclasses.replace(
-        prev, version=version, release_date="2026-12-15", render_merge_faces=4096,
-        release_notes=_RELEASE_2.format(prev=prev.version, diff=diff),
+        prev, version=version, release_date="2026-12-15", render_merge_faces=merge,
+        release_notes=_RELEASE_2.format(prev=prev.version, diff=diff, merge=merge),
     )
 
 
@@ -321,9 +322,8 @@ V2_2_0 = _faster(
 _RELEASE_3 = (
     "More subtle negatives on test: up to {quota} mined per test furniture (was {was}; "
     "{tries} states tried per negative wanted, was {was_tries}: at most {cap} states, was "
-    "{was_cap}), and a furniture's mining stops once 200 states were tried with fewer "
-    "than {rate} "
-    "subtle negatives found per state tried (a furniture with nothing inside its "
+    "{was_cap}), and a furniture's mining stops once {stop} states were tried with fewer "
+    "than {rate} subtle negatives found per state tried (a furniture with nothing inside its "
     "outline, such as a stool or a table, no longer spends its whole search on a handful). "
     "Tiers unchanged (subtle: outline_iou >= 0.95, line_f1 <= 0.9). States, views, point "
     "clouds, USD and MCAP of {prev}'s capped states and its regular pairs (ids, views, "
@@ -339,14 +339,15 @@ def _more_mined(prev: VersionConfig, version: str, test_quota: int, test_tries: 
     quota (``test_tries`` states tried per subtle negative wanted)."""
     was = prev.mined_subtle_per_furniture["test"]
     tries = prev.mine_candidates_per_subtle["test"]
+    stop = 200
     return dataclasses.replace(
         prev, version=version, release_date="2026-12-15",
         release_notes=_RELEASE_3.format(
             quota=test_quota, was=was, prev=prev.version, tries=test_tries, was_tries=tries,
-            cap=test_quota * test_tries, was_cap=was * tries, rate=min_rate),
+            cap=test_quota * test_tries, was_cap=was * tries, stop=stop, rate=min_rate),
         mined_subtle_per_furniture={**prev.mined_subtle_per_furniture, "test": test_quota},
         mine_candidates_per_subtle={**prev.mine_candidates_per_subtle, "test": test_tries},
-        mine_stop_after=200, mine_min_rate=min_rate,
+        mine_stop_after=stop, mine_min_rate=min_rate,
     )
 
 
