@@ -77,8 +77,11 @@ def test_render_refuses_non_finite_azimuth(tmp_path, capsys, azimuth):
         (["procedural", "--seed", "-1"], "--seed"),
     ],
 )
-def test_numeric_arguments_are_range_checked(tmp_path, capsys, argv, flag):
-    _refused(argv + [] if "--out" in argv else argv, capsys, flag)
+def test_numeric_arguments_are_range_checked(tmp_path, monkeypatch, capsys, argv, flag):
+    # a command that wrongly runs must write its x.png into tmp_path, not the checkout
+    monkeypatch.chdir(tmp_path)
+    _refused(argv, capsys, flag)
+    assert not (tmp_path / "x.png").exists()
 
 
 @pytest.mark.parametrize("fid", ["../x", "/etc/passwd", "a/b", "..", ".hidden"])
