@@ -15,7 +15,7 @@ sections of *Datasheets for Datasets* (Gebru et al.). The template uses
 - ``furniture``: list of ``{"furniture_id", "class", "split", "n_parts", "n_states"}``;
 - ``sources``: list of ``{"name", "url", "license"}`` (optional ``"commit"``);
 - optional: ``pretty_name``, ``summary``, ``config`` (``n_points``, ``cap``),
-  ``notes`` (list of str), ``fingerprint``, ``code_version``, ``camera_protocol``
+  ``notes`` (list of str), ``fingerprint``, ``code_version``, ``environment``, ``camera_protocol``
   (default: :mod:`builder.camera`'s docstring), ``has_views`` (bool), ``tags``.
 """
 
@@ -265,11 +265,21 @@ def render(info: dict, template: str | os.PathLike | None = None) -> str:
         "layout": LAYOUT.rstrip(),
         "fingerprint": info.get("fingerprint", "n/a"),
         "code_version": info.get("code_version", "n/a"),
+        "environment": _environment(info),
     }
     try:
         return string.Template(text).substitute(values)
     except (KeyError, ValueError) as exc:
         raise DatasetError(f"{path}: bad placeholder {exc} in the dataset card template") from exc
+
+
+def _environment(info: dict) -> str:
+    """The libraries that decide the bytes, in words (``dataset_info["environment"]``)."""
+    env = info.get("environment")
+    if not isinstance(env, dict) or not isinstance(env.get("packages"), dict):
+        return "libraries not recorded"
+    pkgs = ", ".join(f"{k} {v}" for k, v in sorted(env["packages"].items()))
+    return f"Python {env.get('python', '?')} on {env.get('machine', '?')} ({pkgs})"
 
 
 _RAI_BLOCK = re.compile(r"<!-- rai:(\w+) -->\n(.*?)\n<!-- /rai -->", re.S)

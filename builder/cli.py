@@ -362,7 +362,7 @@ def _add_view_commands(sub) -> None:
 
 def _cmd_build(args) -> int:
     # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
-    from builder import pipeline, versions
+    from builder import environment, pipeline, versions
 
     cfg = versions.resolve(args.version, args.profile)
     if args.furniture or args.limit:
@@ -381,6 +381,14 @@ def _cmd_build(args) -> int:
             chosen = chosen[: args.limit]
         cfg = dataclasses.replace(cfg, furniture=tuple(chosen), profile=cfg.profile or "custom")
     cliargs.writable_dir(args.out)
+    off_pin = environment.mismatches()
+    if off_pin:
+        # the build is still deterministic here, only not comparable with published MANIFESTs
+        print(
+            f"warning: {'; '.join(off_pin)}: the bytes will differ from the published "
+            "MANIFESTs (install with -c constraints.txt)",
+            file=sys.stderr,
+        )
     root = pipeline.build(
         cfg,
         out=args.out,

@@ -3,17 +3,18 @@
 The identity of a build is its whole version config (version, profile, the
 furniture subset ``--furniture``/``--limit`` chose, every enumeration, view and
 pair setting), the pinned sha256 of each IKEA furniture's source files, the
-procedural generator's version when generated furniture are in it, and the code
-version. Worker count, executor, ``--assets`` path and ``--keep-going`` are not
-part of it: they never change the bytes.
+procedural generator's version when generated furniture are in it, the code
+version, and the versions of the libraries that decide bytes
+(:mod:`builder.environment`: Embree, OpenCV, numpy, pyarrow...). Worker count,
+executor, ``--assets`` path and ``--keep-going`` are not part of it: they never
+change the bytes.
 
 Where it is kept. While a build runs, ``.build/identity.json`` holds the whole
 identity and every completion record carries its digest, so a resumed build
-never reuses records of another config. A finished dataset keeps no extra file:
-its ``dataset_info.json`` already holds the config, the code version, the
-generator and the checksums of the sources read, and :meth:`Identity.check_info`
-compares those. So a normal build's bytes and MANIFEST are what they were before
-identities existed.
+never reuses records of another config or other libraries. A finished dataset
+keeps no extra file: its ``dataset_info.json`` already holds the config, the code
+version, the generator, the libraries (``environment``) and the checksums of the
+sources read, and :meth:`Identity.check_info` compares those.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ import re
 from dataclasses import dataclass
 
 import builder
-from builder import assets, procedural
+from builder import assets, environment, procedural
 
 _GENERATOR = re.compile(r"procedural generator v(\d+)")
 
@@ -48,12 +49,15 @@ class Identity:
         IKEA furniture id -> {source file: pinned sha256}.
     generator : int or None
         Procedural generator version, when the config has generated furniture.
+    environment : dict or None
+        :func:`builder.environment.installed` (``None``: not recorded, an older folder).
     """
 
     config: dict
     code_version: str
     sources: dict
     generator: int | None
+    environment: dict | None = None
 
     @classmethod
     def of(cls, cfg) -> Identity:
@@ -70,7 +74,8 @@ class Identity:
         if any(f.source == "procedural" for f in cfg.furniture):
 
             generator = int(procedural.GENERATOR_VERSION)
-        return cls(_canonical(cfg.to_dict()), builder.__version__, sources, generator)
+        return cls(_canonical(cfg.to_dict()), builder.__version__, sources, generator,
+                   _canonical(environment.installed()))
 
     @property
     def digest(self) -> str:
@@ -79,6 +84,7 @@ class Identity:
             "code_version": self.code_version,
             "sources": self.sources,
             "generator": self.generator,
+            "environment": self.environment,
         }
         return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()
 
@@ -89,12 +95,14 @@ class Identity:
             "code_version": self.code_version,
             "sources": self.sources,
             "generator": self.generator,
+            "environment": self.environment,
         }
 
     @classmethod
     def from_json(cls, doc: dict) -> Identity:
         """Inverse of :meth:`to_json`; KeyError or TypeError on a malformed document."""
-        return cls(doc["config"], doc["code_version"], doc["sources"], doc["generator"])
+        return cls(doc["config"], doc["code_version"], doc["sources"], doc["generator"],
+                   doc.get("environment"))
 
     # ------------------------------------------------------------ comparisons
     def differences(self, other: Identity) -> list[str]:
@@ -106,6 +114,8 @@ class Identity:
             out.append(f"procedural generator v{other.generator} there, v{self.generator} here")
         if other.sources != self.sources:
             out.append("other source checksums")
+        if other.environment != self.environment:
+            out += environment.differences(other.environment, self.environment)
         if not out and other.digest != self.digest:
             out.append("other identity")
         return out
@@ -113,9 +123,9 @@ class Identity:
     def check_info(self, info: dict) -> list[str]:
         """What differs between a built dataset's ``dataset_info.json`` and ``self``.
 
-        The config and code version must be equal; every source file the dataset
-        read must have the sha256 pinned for it; the generator version named in
-        its sources must be this one (when it built generated furniture).
+        The config, code version and libraries (``environment``) must be equal; every
+        source file the dataset read must have the sha256 pinned for it; the generator
+        version named in its sources must be this one (when it built generated furniture).
         """
         if not isinstance(info, dict) or not isinstance(info.get("config"), dict):
             return ["dataset_info.json has no config"]
@@ -132,6 +142,8 @@ class Identity:
             if any(pinned.get(name, digest) != digest for name, digest in files.items()):
                 out.append(f"source files of {fid} differ from the pinned ones")
                 break
+        if self.environment is not None:
+            out += environment.differences(info.get("environment"), self.environment)
         return out
 
 

@@ -42,6 +42,7 @@ from builder import (
     camera,
     card,
     croissant,
+    environment,
     layout,
     lock,
     pointcloud,
@@ -254,7 +255,8 @@ def plan(cfg: VersionConfig) -> list[tuple[FurnitureSpec, str]]:
 
 
 def fingerprint(cfg: VersionConfig, source_files: dict) -> str:
-    doc = {"config": cfg.to_dict(), "sources": source_files, "code": builder.__version__}
+    doc = {"config": cfg.to_dict(), "sources": source_files, "code": builder.__version__,
+           "environment": environment.installed()}
     return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()
 
 
@@ -566,6 +568,7 @@ def finalize(cfg: VersionConfig, root: Path, records: list[dict]) -> dict:
         "failures": failures,
         "notes": list(cfg.notes),
         "code_version": builder.__version__,
+        "environment": environment.describe(),
         "fingerprint": fingerprint(cfg, sources),
         "has_views": bool(view_rows),
     }
