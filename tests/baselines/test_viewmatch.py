@@ -176,5 +176,8 @@ def test_coarse_to_fine_search_is_bounded_by_the_exhaustive_one(synthetic_data):
     fast = m.predict(test)
     logits, az = m.azimuth_logits(test)
     coarse_only = 1 / (1 + np.exp(-logits[:, ::6].max(1)))
-    assert (fast <= exhaustive + 1e-9).all() and (fast >= coarse_only - 1e-9).all()
+    # float32 logits: a batch of other azimuths may pick other kernels and round otherwise
+    # (seen: 1.9e-9 over on one CPU); a search that missed the best azimuth is off by far more
+    tol = 1e-6
+    assert (fast <= exhaustive + tol).all() and (fast >= coarse_only - tol).all()
     assert np.mean(np.isclose(fast, exhaustive)) > 0.5  # the best azimuth is mostly found
