@@ -26,6 +26,7 @@ ones the cap dropped included: a cheap outline test at :data:`CHEAP_RES` px
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import cv2
@@ -53,6 +54,9 @@ CHEAP_SLACK = 0.04
 #: 130-230 triangle generated furniture, slower than per-part past ~5,000 (a 9,130
 #: triangle chair: 10.9 -> 18.0 ms).
 MERGE_FACES = 4096
+
+#: Projected part hulls the cheap outline keeps per furniture (a few hundred bytes each).
+HULLS_2D = 65536
 
 _CLOSE = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))
 
@@ -210,13 +214,29 @@ def chamfer(points: np.ndarray, reference: np.ndarray) -> float:
     points, reference : (n, 3) float
         Clouds; the first :data:`CHAMFER_POINTS` of each are used.
     """
+    return ChamferReference(reference)(points)
 
-    p = np.asarray(points, dtype=np.float64)[:CHAMFER_POINTS]
-    q = np.asarray(reference, dtype=np.float64)[:CHAMFER_POINTS]
-    size = float(np.linalg.norm(q.max(axis=0) - q.min(axis=0))) or 1.0
-    d_pq = cKDTree(q).query(p)[0].mean()
-    d_qp = cKDTree(p).query(q)[0].mean()
-    return float((d_pq + d_qp) / 2.0 / size)
+
+class ChamferReference:
+    """One reference cloud for many :func:`chamfer` distances: its subset, size and k-d
+    tree built once (a unit measures hundreds of negatives against its complete cloud).
+
+    Parameters
+    ----------
+    reference : (n, 3) float
+    """
+
+    def __init__(self, reference: np.ndarray):
+        self.q = np.asarray(reference, dtype=np.float64)[:CHAMFER_POINTS]
+        self.size = float(np.linalg.norm(self.q.max(axis=0) - self.q.min(axis=0))) or 1.0
+        self.tree = cKDTree(self.q)
+
+    def __call__(self, points: np.ndarray) -> float:
+        """:func:`chamfer` of ``points : (n, 3) float`` against the reference."""
+        p = np.asarray(points, dtype=np.float64)[:CHAMFER_POINTS]
+        d_pq = self.tree.query(p)[0].mean()
+        d_qp = cKDTree(p).query(self.q)[0].mean()
+        return float((d_pq + d_qp) / 2.0 / self.size)
 
 
 @dataclass(frozen=True)
@@ -252,6 +272,7 @@ class StateDrawer:
             [(p.vertices, p.faces) for p in furniture.parts], furniture.id
         )
         self._cams = {}
+        self._hulls2d: OrderedDict = OrderedDict()
 
     def _cam(self, az: float, size: int) -> camera.Camera:
         key = (float(az), int(size))
@@ -275,12 +296,21 @@ class StateDrawer:
         An estimate of the drawing's filled outline (parts are mostly convex), a few
         microseconds per part.
         """
-        cam = self._cam(azimuth, res)
         img = np.zeros((res, res), np.uint8)
-        for i, t in self._transforms(poses).items():
-            v = self._hull_points(int(i)) @ t[:3, :3].T + t[:3, 3]
-            uv, _ = cam.project(v)
-            hull = cv2.convexHull(np.rint((uv - 0.5) * 16).astype(np.int32))
+        for i, p in poses.items():
+            pose = np.asarray(p, dtype=np.float64)
+            # a part's projected hull depends on its pose and the view only; the miner
+            # meets the same part poses in state after state
+            key = (int(i), pose.tobytes(), float(azimuth), int(res))
+            hull = self._hulls2d.get(key)
+            if hull is None:
+                t = self.f.normalization @ pose
+                v = self._hull_points(int(i)) @ t[:3, :3].T + t[:3, 3]
+                uv, _ = self._cam(azimuth, res).project(v)
+                hull = cv2.convexHull(np.rint((uv - 0.5) * 16).astype(np.int32))
+                self._hulls2d[key] = hull
+                while len(self._hulls2d) > HULLS_2D:
+                    self._hulls2d.popitem(last=False)
             cv2.fillConvexPoly(img, hull, 255, lineType=cv2.LINE_8, shift=4)
         return fill_outer(img > 0)
 

@@ -118,11 +118,12 @@ class UnitTiers:
             against it).
         """
         ref_cloud = clouds[self.e.complete.id][0]
+        to_complete = difficulty.ChamferReference(ref_cloud)
         cham: dict[str, float] = {}
 
         def chamfer(sid: str) -> float:
             if sid not in cham:
-                cham[sid] = difficulty.chamfer(clouds[sid][0], ref_cloud)
+                cham[sid] = to_complete(clouds[sid][0])
             return cham[sid]
 
         pairs = {}

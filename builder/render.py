@@ -31,6 +31,7 @@ preparation that the difficulty measures and the ceiling baseline reuse.)
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -161,13 +162,44 @@ def _prepare_part(vertices, faces, name: str, index: int, cos_crease: float):
     ]
 
 
+def _posed_arrays(p: list, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(vertices (n, 3) float64, face normals (m, 3) float64)`` of prepared part ``p``
+    moved by ``t : (4, 4) float64``."""
+    m3 = t[:3, :3]
+    v = p[0] @ m3.T + t[:3, 3]
+    # outward normals map by the inverse transpose (mirroring poses included)
+    n = p[2] @ np.linalg.inv(m3)
+    n /= np.maximum(np.linalg.norm(n, axis=1), 1e-300)[:, None]
+    return v, n
+
+
+#: Posed parts kept per :class:`_Prepared` (vertices and normals each).
+POSED_PARTS = 2048
+
+
 class _Prepared(list):
     """Prepared parts (:meth:`LineRenderer.prepare`) with the static arrays of each set
-    of parts drawn so far (many states place the same parts)."""
+    of parts drawn so far, and the last :data:`POSED_PARTS` posed parts (many states
+    place the same parts, most of them at the same poses)."""
 
     def __init__(self, items):
         super().__init__(items)
         self.static: dict[tuple, dict] = {}
+        self.posed: OrderedDict = OrderedDict()
+
+    def part(self, i: int, t: np.ndarray) -> tuple:
+        """``(vertices, normals)`` of prepared part ``i`` moved by ``t`` (the arithmetic of
+        :meth:`LineRenderer.posed`, done once per part and pose: memoized by the exact bytes
+        of ``t``, so a cached entry is the same floats)."""
+        key = (i, t.tobytes())
+        hit = self.posed.get(key)
+        if hit is not None:
+            self.posed.move_to_end(key)
+            return hit
+        hit = self.posed[key] = _posed_arrays(self[i], t)
+        while len(self.posed) > POSED_PARTS:
+            self.posed.popitem(last=False)
+        return hit
 
 
 class _PartsScene:
@@ -279,16 +311,13 @@ class LineRenderer:
         self.style.check()
         self.name = name
         parts = []
+        memo = isinstance(prepared, _Prepared)
         for i in sorted(transforms):
             p = prepared[int(i)]
             if p is None:
                 continue
             t = np.asarray(transforms[i], dtype=np.float64)
-            m3 = t[:3, :3]
-            v = p[0] @ m3.T + t[:3, 3]
-            # outward normals map by the inverse transpose (mirroring poses included)
-            n = p[2] @ np.linalg.inv(m3)
-            n /= np.maximum(np.linalg.norm(n, axis=1), 1e-300)[:, None]
+            v, n = prepared.part(int(i), t) if memo else _posed_arrays(p, t)
             parts.append((v, p[1], n, *p[3:8]))
         key = tuple(int(i) for i in sorted(transforms) if prepared[int(i)] is not None)
         static = getattr(prepared, "static", None)

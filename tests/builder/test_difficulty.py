@@ -106,6 +106,66 @@ def test_one_merged_scene_draws_what_per_part_scenes_draw(bookcase):
             assert np.array_equal(merged.render(cam), per_part.render(cam))
 
 
+def _moved(f, rng):
+    """The complete bookcase with one random part turned and shifted (a misplaced part)."""
+    from builder.geometry import pose
+
+    poses = {p.index: p.target for p in f.parts}
+    i = int(rng.integers(len(poses)))
+    half = rng.uniform(-np.pi, np.pi) / 2  # a turn about z
+    turn = pose((rng.uniform(-0.05, 0.05), 0.0, rng.uniform(-0.05, 0.05)),
+                (np.cos(half), 0.0, 0.0, np.sin(half)))
+    poses[i] = turn @ poses[i]
+    return poses
+
+
+def test_memoized_posed_parts_draw_what_fresh_ones_draw(bookcase):
+    # a state's parts are posed once per (part, pose) and reused by later states: the
+    # floats, and so the drawings, must be those of posing them afresh
+    from builder import render
+
+    f, drawer = bookcase
+    rng = np.random.default_rng(3)
+    states = [_moved(f, rng) for _ in range(6)] + list(_states(f))
+    for merge in (0, 10**9):
+        memo = render.LineRenderer.prepare([(p.vertices, p.faces) for p in f.parts], f.id)
+        plain = list(memo)  # a plain list of the same parts: nothing memoized
+        for poses in states + states:  # the second round is served from the memo
+            t = drawer._transforms(poses)
+            a = render.LineRenderer.posed(memo, t, f.id, merge_faces=merge)
+            b = render.LineRenderer.posed(plain, t, f.id, merge_faces=merge)
+            assert np.array_equal(a.vertices, b.vertices)
+            assert np.array_equal(a._normals, b._normals)
+            cam = drawer._cam(float(rng.uniform(0, 360)), 128)
+            assert np.array_equal(a.render(cam), b.render(cam))
+        assert 0 < len(memo.posed) <= render.POSED_PARTS
+
+
+def test_memoized_cheap_outline_is_the_fresh_one(bookcase):
+    f, _ = bookcase
+    drawer = difficulty.StateDrawer(f)
+    rng = np.random.default_rng(4)
+    states = [_moved(f, rng) for _ in range(5)]
+    first = [drawer.cheap_outline(s, az) for s in states for az in (0.0, 35.0)]
+    assert drawer._hulls2d  # the projected hulls are kept
+    again = [drawer.cheap_outline(s, az) for s in states for az in (0.0, 35.0)]
+    fresh = difficulty.StateDrawer(f)
+    alone = [fresh.cheap_outline(s, az) for s in reversed(states) for az in (35.0, 0.0)][::-1]
+    for a, b, c in zip(first, again, alone, strict=True):
+        assert np.array_equal(a, b) and np.array_equal(a, c)
+    # a moved part changes the outline: the memo is keyed by the pose, not the part
+    assert any(not np.array_equal(first[0], m) for m in first[2::2])
+
+
+def test_chamfer_reference_gives_chamfer_exactly():
+    rng = np.random.default_rng(5)
+    ref = rng.random((700, 3))
+    to_ref = difficulty.ChamferReference(ref)
+    for k in range(4):
+        p = ref + rng.normal(scale=0.01 * (k + 1), size=ref.shape)
+        assert to_ref(p) == difficulty.chamfer(p, ref)
+
+
 def test_near_lines_is_the_distance_transform_within_the_tolerance():
     rng = np.random.default_rng(0)
     for density in (0.0, 0.002, 0.02, 0.2):
