@@ -25,7 +25,7 @@ from benchmark.interfaces import Baseline
 from benchmark.progress import track
 from benchmark.registry import register_baseline
 from builder import camera
-from builder.reader import LRUCache
+from builder.cache import LRUCache
 
 RES = 64
 DILATE = 3

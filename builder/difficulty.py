@@ -26,7 +26,6 @@ ones the cap dropped included: a cheap outline test at :data:`CHEAP_RES` px
 
 from __future__ import annotations
 
-from collections import OrderedDict
 from dataclasses import dataclass
 
 import cv2
@@ -34,6 +33,7 @@ import numpy as np
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 
 from builder import camera, render
+from builder.cache import LRUCache
 
 #: Grey level below which a pixel is ink (the drawings are antialiased).
 INK = 200
@@ -55,8 +55,8 @@ CHEAP_SLACK = 0.04
 #: triangle chair: 10.9 -> 18.0 ms).
 MERGE_FACES = 4096
 
-#: Projected part hulls the cheap outline keeps per furniture (a few hundred bytes each).
-HULLS_2D = 65536
+#: Bytes of projected part hulls the cheap outline keeps per furniture (~100 bytes each).
+HULLS_2D_BYTES = 8 << 20
 
 _CLOSE = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))
 
@@ -272,7 +272,7 @@ class StateDrawer:
             [(p.vertices, p.faces) for p in furniture.parts], furniture.id
         )
         self._cams = {}
-        self._hulls2d: OrderedDict = OrderedDict()
+        self._hulls2d = LRUCache(HULLS_2D_BYTES)
 
     def _cam(self, az: float, size: int) -> camera.Camera:
         key = (float(az), int(size))
@@ -308,9 +308,7 @@ class StateDrawer:
                 v = self._hull_points(int(i)) @ t[:3, :3].T + t[:3, 3]
                 uv, _ = self._cam(azimuth, res).project(v)
                 hull = cv2.convexHull(np.rint((uv - 0.5) * 16).astype(np.int32))
-                self._hulls2d[key] = hull
-                while len(self._hulls2d) > HULLS_2D:
-                    self._hulls2d.popitem(last=False)
+                self._hulls2d.put(key, hull)
             cv2.fillConvexPoly(img, hull, 255, lineType=cv2.LINE_8, shift=4)
         return fill_outer(img > 0)
 

@@ -13,7 +13,6 @@ plain data (tables, arrays), so it pickles: DataLoader workers can be spawned.
 from __future__ import annotations
 
 import json
-from collections import OrderedDict
 from collections.abc import Sequence
 from functools import cached_property
 from pathlib import Path
@@ -25,31 +24,8 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from builder import schema
+from builder.cache import LRUCache
 from builder.errors import DatasetError
-
-
-class LRUCache:
-    """A byte-bounded least-recently-used cache of numpy arrays."""
-
-    def __init__(self, max_bytes: int):
-        self.max_bytes = max_bytes
-        self.nbytes = 0
-        self._d: OrderedDict = OrderedDict()
-
-    def get(self, key):
-        v = self._d.get(key)
-        if v is not None:
-            self._d.move_to_end(key)
-        return v
-
-    def put(self, key, value: np.ndarray) -> None:
-        if key in self._d:
-            return
-        self._d[key] = value
-        self.nbytes += value.nbytes
-        while self.nbytes > self.max_bytes and len(self._d) > 1:
-            _, old = self._d.popitem(last=False)
-            self.nbytes -= old.nbytes
 
 
 def _fixed_list_to_numpy(col: pa.ChunkedArray, path: Path, name: str) -> np.ndarray:

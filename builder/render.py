@@ -31,7 +31,6 @@ preparation that the difficulty measures and the ceiling baseline reuse.)
 from __future__ import annotations
 
 import math
-from collections import OrderedDict
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -42,6 +41,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from builder import geometry
+from builder.cache import LRUCache
 from builder.camera import SIZE, Camera
 from builder.errors import ConfigError, FurnitureError
 from builder.store import atomic_write_bytes
@@ -173,19 +173,19 @@ def _posed_arrays(p: list, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return v, n
 
 
-#: Posed parts kept per :class:`_Prepared` (vertices and normals each).
-POSED_PARTS = 2048
+#: Bytes of posed parts (vertices and normals) kept per :class:`_Prepared`.
+POSED_BYTES = 128 << 20
 
 
 class _Prepared(list):
     """Prepared parts (:meth:`LineRenderer.prepare`) with the static arrays of each set
-    of parts drawn so far, and the last :data:`POSED_PARTS` posed parts (many states
-    place the same parts, most of them at the same poses)."""
+    of parts drawn so far, and the recently posed parts, up to :data:`POSED_BYTES` (many
+    states place the same parts, most of them at the same poses)."""
 
     def __init__(self, items):
         super().__init__(items)
         self.static: dict[tuple, dict] = {}
-        self.posed: OrderedDict = OrderedDict()
+        self.posed = LRUCache(POSED_BYTES)
 
     def part(self, i: int, t: np.ndarray) -> tuple:
         """``(vertices, normals)`` of prepared part ``i`` moved by ``t`` (the arithmetic of
@@ -193,12 +193,9 @@ class _Prepared(list):
         of ``t``, so a cached entry is the same floats)."""
         key = (i, t.tobytes())
         hit = self.posed.get(key)
-        if hit is not None:
-            self.posed.move_to_end(key)
-            return hit
-        hit = self.posed[key] = _posed_arrays(self[i], t)
-        while len(self.posed) > POSED_PARTS:
-            self.posed.popitem(last=False)
+        if hit is None:
+            hit = _posed_arrays(self[i], t)
+            self.posed.put(key, hit)
         return hit
 
 
@@ -311,6 +308,7 @@ class LineRenderer:
         self.style.check()
         self.name = name
         parts = []
+        # a plain list of prepared parts (no memos) is accepted too
         memo = isinstance(prepared, _Prepared)
         for i in sorted(transforms):
             p = prepared[int(i)]
@@ -320,7 +318,7 @@ class LineRenderer:
             v, n = prepared.part(int(i), t) if memo else _posed_arrays(p, t)
             parts.append((v, p[1], n, *p[3:8]))
         key = tuple(int(i) for i in sorted(transforms) if prepared[int(i)] is not None)
-        static = getattr(prepared, "static", None)
+        static = prepared.static if memo else None
         if static is not None and key not in static:
             static[key] = self._static(parts)
         st = static[key] if static is not None else None

@@ -138,7 +138,7 @@ def test_memoized_posed_parts_draw_what_fresh_ones_draw(bookcase):
             assert np.array_equal(a._normals, b._normals)
             cam = drawer._cam(float(rng.uniform(0, 360)), 128)
             assert np.array_equal(a.render(cam), b.render(cam))
-        assert 0 < len(memo.posed) <= render.POSED_PARTS
+        assert len(memo.posed) > 0 and memo.posed.nbytes <= render.POSED_BYTES
 
 
 def test_memoized_cheap_outline_is_the_fresh_one(bookcase):
