@@ -13,6 +13,7 @@ import json
 import os
 import resource
 import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -22,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from builder.errors import ConfigError
 from builder.geometry import rng_for
 from builder.versions import V1_SPLITS
 
@@ -173,6 +175,32 @@ def bench_points(furniture: Sequence, progress: Callable[[str], None] | None = N
     }
 
 
+def _timed_build(cmd: list[str], cwd: str | None, env: dict) -> tuple[float, float, float]:
+    """``(wall s, CPU s, peak RSS MB)`` of one build in a child process.
+
+    CPU and peak memory are the child's own with the workers it reaped (``os.wait4``):
+    per build, so rounds of several builds don't add up.
+    """
+    # the bench pins itself to one core; the build gets the machine back
+    every_cpu = getattr(os, "sched_setaffinity", None)
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(
+        cmd, cwd=cwd, env=env,
+        preexec_fn=(lambda: every_cpu(0, range(os.cpu_count() or 1))) if every_cpu else None,
+    )
+    _, status, usage = os.wait4(proc.pid, 0)
+    wall = time.perf_counter() - t0
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    if proc.returncode != 0:
+        raise subprocess.CalledProcessError(proc.returncode, cmd)
+    return wall, usage.ru_utime + usage.ru_stime, usage.ru_maxrss / 1024
+
+
+def _manifest_sha(out: Path) -> str | None:
+    manifests = sorted(out.glob("*/*/MANIFEST"))
+    return hashlib.sha256(manifests[0].read_bytes()).hexdigest() if manifests else None
+
+
 def bench_build(
     furniture: Sequence = (),
     version: str = "1",
@@ -180,60 +208,94 @@ def bench_build(
     assets: str | None = None,
     workers: int | None = None,
     keep: str | os.PathLike | None = None,
+    reference: str | os.PathLike | None = None,
+    rounds: int = 1,
 ) -> dict:
-    """A whole ``builder build`` in a child process: wall time, peak memory, size.
+    """Whole ``builder build`` runs in child processes: wall time, CPU, peak memory, size.
 
-    Peak memory is the largest resident set of the build and its workers
-    (``RUSAGE_CHILDREN``); the dataset goes to a temporary folder, removed after, or to
-    ``keep`` (kept; the figures then give its ``MANIFEST``'s sha256).
+    Peak memory is the largest resident set of the build and its workers. The dataset
+    goes to a temporary folder, removed after, or, for the first build of this code, to
+    ``keep`` (kept; the figures give every build's ``MANIFEST`` sha256 either way).
+
+    ``reference``: another checkout of this project (e.g. ``git worktree add DIR REV``),
+    built the same way in the same run, alternating with this code over ``rounds``
+    rounds (this code first in even rounds, the reference first in odd ones, so a host
+    that drifts weighs on both alike). ``build_ratio`` is the median over rounds of this
+    build's wall time over the reference's, in the same round; ``build_wall_s`` and
+    ``build_reference_wall_s`` are medians.
     """
 
-    out = Path(keep) if keep else Path(tempfile.mkdtemp(prefix="assembly2d-bench-"))
-    cmd = [
-        sys.executable,
-        "-m",
-        "builder",
-        "build",
-        "--version",
-        str(version),
-        "--out",
-        str(out),
-        "--quiet",
-    ]
-    cmd += ["--profile", profile] if profile else []
-    cmd += ["--assets", assets] if assets else []
-    cmd += ["--workers", str(workers)] if workers else []
-    try:
-        t0 = time.perf_counter()
-        # the bench pins itself to one core; the build gets the machine back
-        every_cpu = getattr(os, "sched_setaffinity", None)
-        subprocess.run(
-            cmd,
-            check=True,
-            env={**os.environ, "OMP_NUM_THREADS": "1"},
-            preexec_fn=(lambda: every_cpu(0, range(os.cpu_count() or 1))) if every_cpu else None,
-        )
-        wall = time.perf_counter() - t0
-        usage = resource.getrusage(resource.RUSAGE_CHILDREN)
-        peak_kb = usage.ru_maxrss
-        size = sum(p.stat().st_size for p in out.rglob("*") if p.is_file())
-        n_files = sum(1 for p in out.rglob("*") if p.is_file())
-        manifests = sorted(out.glob("*/*/MANIFEST"))
-        manifest = hashlib.sha256(manifests[0].read_bytes()).hexdigest() if manifests else None
-    finally:
-        if not keep:
-            shutil.rmtree(out, ignore_errors=True)
-    return {
-        "build_manifest_sha256": manifest,
-        "build_cpu_s": round(usage.ru_utime + usage.ru_stime, 1),
+    args = ["build", "--version", str(version), "--quiet"]
+    args += ["--profile", profile] if profile else []
+    args += ["--assets", str(Path(assets).resolve())] if assets else []
+    args += ["--workers", str(workers)] if workers else []
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    sides = {"this": (None, env)}
+    if reference is not None:
+        ref = Path(reference).resolve()
+        if not (ref / "builder" / "__main__.py").is_file():
+            raise ConfigError(f"{ref}: not a checkout of this project (no builder/__main__.py)")
+        # the reference's own code first on the path (ahead of an installed assembly2d)
+        sides["reference"] = (str(ref), {
+            **env, "PYTHONPATH": os.pathsep.join(filter(None, (str(ref), env.get("PYTHONPATH"))))
+        })
+    rounds = max(1, int(rounds))
+    runs: list[dict] = []
+    kept = None
+    for r in range(rounds):
+        order = list(sides) if r % 2 == 0 else list(sides)[::-1]
+        for side in order:
+            if side == "this" and keep and kept is None:
+                out = kept = Path(keep)
+            else:
+                out = Path(tempfile.mkdtemp(prefix="assembly2d-bench-"))
+            cwd, side_env = sides[side]
+            load = os.getloadavg()[0]
+            try:
+                wall, cpu, peak = _timed_build(
+                    [sys.executable, "-m", "builder", *args, "--out", str(out.resolve())],
+                    cwd, side_env,
+                )
+                size = sum(p.stat().st_size for p in out.rglob("*") if p.is_file())
+                n_files = sum(1 for p in out.rglob("*") if p.is_file())
+                manifest = _manifest_sha(out)
+            finally:
+                if out != kept:
+                    shutil.rmtree(out, ignore_errors=True)
+            runs.append({"round": r, "code": side, "wall_s": round(wall, 2),
+                         "cpu_s": round(cpu, 1), "peak_rss_mb": round(peak, 1),
+                         "size_mb": round(size / 2**20, 1), "files": n_files,
+                         "manifest_sha256": manifest, "load_average_1min_before": round(load, 2)})
+
+    def of(side: str) -> list[dict]:
+        return [x for x in runs if x["code"] == side]
+
+    mine = of("this")
+    figures = {
+        "build_manifest_sha256": mine[0]["manifest_sha256"],
+        # the same inputs must give the same bytes, round after round
+        "build_manifests_agree": len({x["manifest_sha256"] for x in mine}) == 1,
+        "build_cpu_s": round(statistics.median(x["cpu_s"] for x in mine), 1),
         "build_load_average_1min_after": round(os.getloadavg()[0], 2),
         "build_version": str(version) + (f"+{profile}" if profile else ""),
-        "build_wall_s": round(wall, 2),
-        "build_peak_rss_mb": round(peak_kb / 1024, 1),
-        "build_size_mb": round(size / 2**20, 1),
-        "build_files": n_files,
+        "build_wall_s": round(statistics.median(x["wall_s"] for x in mine), 2),
+        "build_peak_rss_mb": max(x["peak_rss_mb"] for x in mine),
+        "build_size_mb": mine[0]["size_mb"],
+        "build_files": mine[0]["files"],
         "build_workers": workers or os.cpu_count(),
+        "build_rounds": runs,
     }
+    if reference is not None:
+        theirs = of("reference")
+        figures |= {
+            "build_reference": str(Path(reference).resolve()),
+            "build_reference_wall_s": round(statistics.median(x["wall_s"] for x in theirs), 2),
+            "build_reference_cpu_s": round(statistics.median(x["cpu_s"] for x in theirs), 1),
+            "build_reference_manifest_sha256": theirs[0]["manifest_sha256"],
+            "build_ratio": round(statistics.median(
+                a["wall_s"] / b["wall_s"] for a, b in zip(mine, theirs, strict=True)), 3),
+        }
+    return figures
 
 
 def _scaling_child(n_parts: int) -> None:

@@ -196,6 +196,8 @@ def _cmd_bench(args) -> int:
             "assets": args.assets,
             "workers": args.workers,
             "keep": args.build_keep,
+            "reference": args.build_reference,
+            "rounds": args.build_rounds,
         },
     }
     figures = {"furniture": [f.id for f in furniture]}
@@ -243,6 +245,12 @@ def _cmd_bench(args) -> int:
         "build_size_mb",
         "build_files",
         "build_workers",
+        "build_cpu_s",
+        "build_manifest_sha256",
+        "build_reference_wall_s",
+        "build_reference_cpu_s",
+        "build_reference_manifest_sha256",
+        "build_ratio",
     ):
         if key in figures:
             console.print(f"{key}: {figures[key]}")
@@ -349,6 +357,15 @@ def _add_view_commands(sub) -> None:
         "--build-keep", default=None, metavar="DIR",
         help="keep the build stage's dataset under DIR (a new or empty folder; default: a "
         "temporary one, removed): two runs' MANIFESTs can then be compared",
+    )
+    p.add_argument(
+        "--build-reference", default=None, metavar="DIR",
+        help="another checkout of this project (git worktree add DIR REV), built in the same "
+        "run, alternating with this code: build_ratio is this build's wall time over its",
+    )
+    p.add_argument(
+        "--build-rounds", type=cliargs.int_range(1, 20), default=1, metavar="N",
+        help="builds of each code for the build stage (medians over rounds)",
     )
     p.add_argument(
         "--workers",

@@ -27,11 +27,8 @@ pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")
-def dataset(tmp_path_factory) -> Path:
-    from builder import pipeline, versions
-
-    out = tmp_path_factory.mktemp("v2-smoke")
-    return pipeline.build(versions.resolve(2, "smoke"), out=out, workers=2, progress=False)
+def dataset(smoke2_dataset) -> Path:
+    return smoke2_dataset
 
 
 @pytest.fixture(scope="module")

@@ -76,16 +76,7 @@ def test_complete_state_reproduces_xml(fid):
         np.testing.assert_array_equal(c.pose_of(p.index), p.target)
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("fid", IDS)
-def test_inspect_every_model(fid):
-    out = subprocess.run(
-        [sys.executable, "-m", "builder", "inspect", fid, "--assets", str(ikea_assets()), "--json"],
-        capture_output=True,
-        text=True,
-        check=True,
-    )
-    r = json.loads(out.stdout)
+def _check_inspect_report(r: dict, fid: str) -> None:
     assert r["id"] == fid and r["n_parts"] == len(_mesh_bodies(ikea_assets() / f"{fid}.xml"))
     c = r["counts"]
     assert c["complete"] == 1 and c["incomplete"] >= 1 and c["misassembled"] >= 1
@@ -97,6 +88,29 @@ def test_inspect_every_model(fid):
     }
     assert c["total_after_cap"] == c["complete"] + c["incomplete"] + c["misassembled"]
     assert c["total_before_cap"] >= c["total_after_cap"]
+
+
+def test_inspect_command_line():
+    """``python -m builder inspect --json`` in a process of its own, once."""
+    fid = "table_lack_0825"
+    out = subprocess.run(
+        [sys.executable, "-m", "builder", "inspect", fid, "--assets", str(ikea_assets()), "--json"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    _check_inspect_report(json.loads(out.stdout), fid)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("fid", IDS)
+def test_inspect_every_model(fid, capsys):
+    # in this process (the command line is tested above): 25 interpreter start-ups
+    # cost about a minute of the suite
+    from builder.cli import main
+
+    assert main(["inspect", fid, "--assets", str(ikea_assets()), "--json"]) == 0
+    _check_inspect_report(json.loads(capsys.readouterr().out), fid)
 
 
 # ------------------------------------------------------------------ bad input

@@ -49,7 +49,9 @@ def test_installed_package_builds_and_evaluates_from_another_folder(tmp_path):
 
     out = tmp_path / "data"
     build = ["-m", "builder", "build", "--version", "2", "--profile", "smoke", "--out", str(out)]
-    _run([*build, "--quiet", "--workers", "2"], elsewhere, env)
+    # one generated table per split: the packaged code end to end, not a whole smoke build
+    subset = ["--furniture", "table_proc_0000", "table_proc_0008", "table_proc_0009"]
+    _run([*build, *subset, "--quiet", "--workers", "2"], elsewhere, env)
     (root,) = out.glob("assembly2d/*")
     assert (root / "MANIFEST").is_file() and not (root / ".build").exists()
     assert "## Motivation" in (root / "README.md").read_text()  # the packaged template

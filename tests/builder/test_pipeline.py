@@ -348,26 +348,17 @@ def test_point_clouds_read_by_pandas_and_datasets(smoke_dataset):
     assert row["normals"].shape == (schema.N_POINTS, 3)
 
 
-def test_version2_smoke_needs_no_assets(tmp_path):
+def test_version2_smoke_needs_no_assets(tmp_path, smoke2_dataset):
+    # the command line with no assets reachable, against the session's in-process build
+    # (also made without assets): the same bytes from two builds
     env = {k: v for k, v in os.environ.items() if k != "ASSEMBLY2D_ASSETS"}
     env["XDG_CACHE_HOME"] = str(tmp_path / "no-cache")
-    runs = []
-    for name in ("a", "b"):
-        out = _cli(
-            "build",
-            "--version",
-            "2",
-            "--profile",
-            "smoke",
-            "--out",
-            str(tmp_path / name),
-            "--quiet",
-            "--workers",
-            "2",
-            env=env,
-        )
-        assert out.returncode == 0, out.stderr
-        runs.append(tmp_path / name / "assembly2d" / f"{versions.resolve(2).version}+smoke")
+    out = _cli(
+        "build", "--version", "2", "--profile", "smoke", "--out", str(tmp_path / "a"),
+        "--quiet", "--workers", "2", env=env,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    runs = [tmp_path / "a" / "assembly2d" / f"{versions.resolve(2).version}+smoke", smoke2_dataset]
     assert (runs[0] / "MANIFEST").read_bytes() == (runs[1] / "MANIFEST").read_bytes()
     assert pipeline.verify(runs[0]) == []
     furniture = schema.read_table(runs[0], "furniture").to_pandas()

@@ -357,19 +357,50 @@ def test_cli_bench_json():
     assert set(figures["render_per_furniture"]) == {"chair_ivar_0668", "table_benno_0141"}
 
 
+_FAKE_BUILDER = """
+import pathlib, sys, time
+out = pathlib.Path(sys.argv[sys.argv.index("--out") + 1])
+(out / "assembly2d" / "0.0.0").mkdir(parents=True)
+(out / "assembly2d" / "0.0.0" / "MANIFEST").write_text("reference " + sys.argv[1] + "\\n")
+t = time.process_time()
+while time.process_time() - t < 0.3:  # CPU the bench must count
+    pass
+"""
+
+
 def test_cli_bench_build_keeps_the_dataset_and_names_its_manifest(tmp_path):
     """``--build-keep``: the build stage's dataset stays, and its figures give the sha256 of
-    its MANIFEST (two runs' builds can be compared) and the CPU seconds."""
+    its MANIFEST (two runs' builds can be compared) and the CPU seconds. ``--build-reference``:
+    another checkout's build in the same run (here a stand-in that only writes a MANIFEST),
+    and the ratio of the wall times."""
     import hashlib
 
+    ref = tmp_path / "reference"
+    (ref / "builder").mkdir(parents=True)
+    (ref / "builder" / "__init__.py").write_text("")
+    (ref / "builder" / "__main__.py").write_text(_FAKE_BUILDER)
     keep = tmp_path / "kept"
     r = _cli("bench", "--json", "--stages", "build", "--build-version", "2",
-             "--build-profile", "smoke", "--workers", "1", "--build-keep", str(keep))
+             "--build-profile", "smoke", "--workers", "1", "--build-keep", str(keep),
+             "--build-reference", str(ref))
     assert r.returncode == 0, r.stderr
     figures = json.loads(r.stdout.strip().splitlines()[-1])
     manifest = keep / "assembly2d" / "2.3.0+smoke" / "MANIFEST"
     assert figures["build_manifest_sha256"] == hashlib.sha256(manifest.read_bytes()).hexdigest()
     assert figures["build_cpu_s"] > 0 and figures["build_wall_s"] > 0
+    # the reference ran its own code (its MANIFEST), once, in the same run
+    want = hashlib.sha256(b"reference build\n").hexdigest()
+    assert figures["build_reference_manifest_sha256"] == want
+    assert figures["build_reference_cpu_s"] >= 0.2
+    rounds = figures["build_rounds"]
+    assert [x["code"] for x in rounds] == ["this", "reference"]
+    assert figures["build_ratio"] == round(rounds[0]["wall_s"] / rounds[1]["wall_s"], 3)
+    assert figures["build_ratio"] > 1  # a real build against one that only writes a file
+    assert figures["build_manifests_agree"] is True
+
+    bad = _cli("bench", "--stages", "build", "--build-reference", str(tmp_path / "nowhere"))
+    assert bad.returncode == 2 and "not a checkout of this project" in bad.stderr
+    assert len(bad.stderr.strip().splitlines()) == 1
 
 
 @needs_assets
