@@ -188,7 +188,12 @@ def _timed_build(cmd: list[str], cwd: str | None, env: dict) -> tuple[float, flo
         cmd, cwd=cwd, env=env,
         preexec_fn=(lambda: every_cpu(0, range(os.cpu_count() or 1))) if every_cpu else None,
     )
-    _, status, usage = os.wait4(proc.pid, 0)
+    try:
+        _, status, usage = os.wait4(proc.pid, 0)
+    except BaseException:  # interrupted: don't leave the build running
+        proc.kill()
+        proc.wait()
+        raise
     wall = time.perf_counter() - t0
     proc.returncode = os.waitstatus_to_exitcode(status)
     if proc.returncode != 0:
