@@ -8,7 +8,6 @@ one-time setup reported separately.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import resource
@@ -25,6 +24,7 @@ import numpy as np
 
 from builder.errors import ConfigError
 from builder.geometry import rng_for
+from builder.store import sha256_file
 from builder.versions import V1_SPLITS
 
 #: The 16 furniture of dataset version 1.0.0 (docs/design.md, "Versions").
@@ -203,7 +203,7 @@ def _timed_build(cmd: list[str], cwd: str | None, env: dict) -> tuple[float, flo
 
 def _manifest_sha(out: Path) -> str | None:
     manifests = sorted(out.glob("*/*/MANIFEST"))
-    return hashlib.sha256(manifests[0].read_bytes()).hexdigest() if manifests else None
+    return sha256_file(manifests[0]) if manifests else None
 
 
 def bench_build(
@@ -236,8 +236,8 @@ def bench_build(
     args += ["--workers", str(workers)] if workers else []
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     sides = {"this": (None, env)}
-    if reference is not None:
-        ref = Path(reference).resolve()
+    ref = Path(reference).resolve() if reference is not None else None
+    if ref is not None:
         if not (ref / "builder" / "__main__.py").is_file():
             raise ConfigError(f"{ref}: not a checkout of this project (no builder/__main__.py)")
         # the reference's own code first on the path (ahead of an installed assembly2d)
@@ -261,8 +261,8 @@ def bench_build(
                     [sys.executable, "-m", "builder", *args, "--out", str(out.resolve())],
                     cwd, side_env,
                 )
-                size = sum(p.stat().st_size for p in out.rglob("*") if p.is_file())
-                n_files = sum(1 for p in out.rglob("*") if p.is_file())
+                files = [p for p in out.rglob("*") if p.is_file()]
+                size, n_files = sum(p.stat().st_size for p in files), len(files)
                 manifest = _manifest_sha(out)
             finally:
                 if out != kept:
@@ -290,10 +290,10 @@ def bench_build(
         "build_workers": workers or os.cpu_count(),
         "build_rounds": runs,
     }
-    if reference is not None:
+    if ref is not None:
         theirs = of("reference")
         figures |= {
-            "build_reference": str(Path(reference).resolve()),
+            "build_reference": str(ref),
             "build_reference_wall_s": round(statistics.median(x["wall_s"] for x in theirs), 2),
             "build_reference_cpu_s": round(statistics.median(x["cpu_s"] for x in theirs), 1),
             "build_reference_manifest_sha256": theirs[0]["manifest_sha256"],

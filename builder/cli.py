@@ -361,7 +361,8 @@ def _add_view_commands(sub) -> None:
     p.add_argument(
         "--build-reference", default=None, metavar="DIR",
         help="another checkout of this project (git worktree add DIR REV), built in the same "
-        "run, alternating with this code: build_ratio is this build's wall time over its",
+        "run, alternating with this code: build_ratio is this build's wall time over the "
+        "reference's",
     )
     p.add_argument(
         "--build-rounds", type=cliargs.int_range(1, 20), default=1, metavar="N",
