@@ -179,13 +179,14 @@ def compare_packed(negative: PackedDrawing, positive: PackedDrawing) -> tuple[fl
 
 def line_f1_masks(a: Drawing, b: Drawing, tol: float = TOL_PX) -> float:
     """F1 of ``a``'s lines against ``b``'s (symmetric); 1.0 when both are empty."""
-    na, nb = int(a.lines.sum()), int(b.lines.sum())
+    na, nb = int(np.count_nonzero(a.lines)), int(np.count_nonzero(b.lines))
     if na == 0 and nb == 0:
         return 1.0
     if na == 0 or nb == 0:
         return 0.0
-    precision = float(b.within(tol)[a.lines].mean())
-    recall = float(a.within(tol)[b.lines].mean())
+    # counts over counts: the floats of the masked means, without the masked copies
+    precision = np.count_nonzero(b.within(tol) & a.lines) / na
+    recall = np.count_nonzero(a.within(tol) & b.lines) / nb
     return 0.0 if precision + recall == 0 else 2 * precision * recall / (precision + recall)
 
 

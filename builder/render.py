@@ -36,7 +36,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from embreex import mesh_construction, rtcore_scene
+from embreex import mesh_construction, rtcore, rtcore_scene
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
@@ -51,6 +51,9 @@ _SMOOTH, _CREASE, _BOUNDARY, _NONMANIFOLD = 0, 1, 2, 3
 
 #: cv2 sub-pixel bits for stroke coordinates (1/16 px).
 _SHIFT = 4
+
+#: The process's Embree device (made on first use: see :meth:`LineRenderer._embree`).
+_DEVICE = None
 
 
 @dataclass(frozen=True)
@@ -173,6 +176,84 @@ def _posed_arrays(p: list, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return v, n
 
 
+def _static_piece(p: list) -> dict:
+    """The pose-independent arrays of one prepared part in its own indices, split into
+    smooth (``_s``) and feature (``_k``) edges, for :func:`_compose_static`."""
+    v, f, _, ev, f0, f1, k, closed = p[:8]
+    tri = f[f0]
+    opp = np.where((tri != ev[:, :1]) & (tri != ev[:, 1:]), tri, -1).max(axis=1)
+    out = {"n_vertices": len(v), "faces": f, "closed": closed}
+    for tag, sel in (("s", np.flatnonzero(k == _SMOOTH)), ("k", np.flatnonzero(k != _SMOOTH))):
+        out["edges_" + tag] = ev[sel]
+        out["f0_" + tag] = f0[sel]
+        out["f1_" + tag] = f1[sel]
+        out["kind_" + tag] = k[sel]
+        out["opp_" + tag] = opp[sel]
+    comp = LineRenderer._components(out["edges_k"])
+    # (nodes sorted by set, set starts, set of each edge, number of sets)
+    out["components"] = None if comp is None else (*comp, int(comp[1].size))
+    return out
+
+
+def _compose_static(pieces: list) -> dict:
+    """:meth:`LineRenderer._static` of parts from their :func:`_static_piece`: the global
+    order is every part's smooth edges, then every part's feature edges, each in part
+    order, as the kind sort of ``_static`` leaves them. Parts share no vertex, so a
+    feature-edge set never spans two parts and the sets are the parts' own (their
+    numbering differs; :meth:`LineRenderer._component_sizes` gives the same sizes)."""
+    v_off, f_off = [], []
+    nv = nf = 0
+    for q in pieces:
+        v_off.append(nv)
+        f_off.append(nf)
+        nv += q["n_vertices"]
+        nf += len(q["faces"])
+    if nf == 0:
+        return {"n_faces": 0}
+    parts = list(zip(pieces, v_off, f_off, strict=True))
+
+    def cat(name: str, off: str = "") -> np.ndarray:
+        # each part's array, shifted into the scene's vertex ("v") or face ("f") indices
+        return np.concatenate(
+            [q[name] + (vo if off == "v" else fo) if off else q[name] for q, vo, fo in parts]
+        )
+
+    def both(name: str, off: str = "") -> np.ndarray:
+        return np.concatenate([cat(name + "_s", off), cat(name + "_k", off)])
+
+    opp = np.concatenate(
+        [np.where(q["opp_" + t] >= 0, q["opp_" + t] + vo, -1)
+         for t in ("s", "k") for q, vo, _ in parts]
+    )
+    nodes, starts, sets = [], [], []
+    node_off = set_off = 0
+    for q, vo, _ in parts:
+        c = q["components"]
+        if c is None:
+            continue
+        nodes.append(c[0] + vo)
+        starts.append(c[1] + node_off)
+        sets.append(c[2] + set_off)
+        node_off += len(c[0])
+        set_off += c[3]
+    n_smooth = sum(len(q["edges_s"]) for q in pieces)
+    return {
+        "n_faces": nf,
+        "faces": cat("faces", "v"),
+        "n_smooth": n_smooth,
+        "edges": both("edges", "v"),
+        "f0": both("f0", "f"),
+        "f1": both("f1", "f"),
+        "kind": both("kind"),
+        "open": np.concatenate(
+            [np.full(len(q["edges_" + t]), not q["closed"]) for t in ("s", "k") for q in pieces]
+        ),
+        "opp": opp,
+        "components": (np.concatenate(nodes), np.concatenate(starts), np.concatenate(sets))
+        if nodes else None,
+    }
+
+
 #: Bytes of posed parts (vertices and normals) kept per :class:`_Prepared`.
 POSED_BYTES = 128 << 20
 
@@ -186,45 +267,72 @@ class _Prepared(list):
         super().__init__(items)
         self.static: dict[tuple, dict] = {}
         self.posed = LRUCache(POSED_BYTES)
+        self._pieces: dict[int, dict] = {}
+
+    def static_for(self, key: tuple) -> dict:
+        """:meth:`LineRenderer._static` of the parts ``key`` (sorted part indices, none of
+        them ``None``), put together from each part's own pieces (:func:`_static_piece`)
+        instead of recomputed: the same arrays, element for element, at a fraction of
+        the cost (incomplete states meet a new set of parts in almost every state)."""
+        if key not in self.static:
+            for i in key:
+                if i not in self._pieces:
+                    self._pieces[i] = _static_piece(self[i])
+            self.static[key] = _compose_static([self._pieces[i] for i in key])
+        return self.static[key]
 
     def part(self, i: int, t: np.ndarray) -> tuple:
         """``(vertices, normals)`` of prepared part ``i`` moved by ``t`` (the arithmetic of
         :meth:`LineRenderer.posed`, done once per part and pose: memoized by the exact bytes
         of ``t``, so a cached entry is the same floats)."""
+        return self._posed(i, t)[:2]
+
+    def part_box(self, i: int, t: np.ndarray) -> tuple:
+        """``(lo, hi)``, ``(3,) float64`` each: the box of :meth:`part`'s vertices."""
+        return self._posed(i, t)[2:]
+
+    def _posed(self, i: int, t: np.ndarray) -> tuple:
         key = (i, t.tobytes())
         hit = self.posed.get(key)
         if hit is None:
-            hit = _posed_arrays(self[i], t)
+            v, n = _posed_arrays(self[i], t)
+            hit = (v, n, v.min(axis=0), v.max(axis=0))
             self.posed.put(key, hit)
         return hit
 
 
 class _PartsScene:
-    """Occlusion by several part scenes, each in its own frame (``run`` as Embree's)."""
+    """Occlusion by several part scenes, each in its own frame (``run`` as Embree's).
+
+    The rays are moved into every part's frame by one matrix product (the parts'
+    inverse rotations side by side), not one per part: each part's columns are the
+    product with its own rotation.
+    """
 
     def __init__(self, scenes: list):
-        self.scenes = scenes  # (EmbreeScene in the part's frame, inverse of its transform)
+        self.scenes = [s for s, _ in scenes]  # EmbreeScene in the part's frame
+        inv = [t for _, t in scenes]  # inverse of the part's transform
+        self._rot = np.concatenate([t[:3, :3].T for t in inv], axis=1)  # (3, 3k)
+        self._shift = np.concatenate([t[:3, 3] for t in inv])  # (3k,)
 
     def run(self, origins, dirs, dists, query):
         # the ray o + t d maps to o' + t d' in a part's frame: t, and so tfar, is unchanged
         o = np.asarray(origins, dtype=np.float64)
         d = np.asarray(dirs, dtype=np.float64)
-        hit = np.full(len(o), -1, dtype=np.int64)
-        todo = np.arange(len(o))
-        for scene, inv in self.scenes:
-            if not len(todo):
-                break
-            lo = o[todo] @ inv[:3, :3].T + inv[:3, 3]
-            ld = d[todo] @ inv[:3, :3].T
-            got = np.asarray(scene.run(
-                np.ascontiguousarray(lo, dtype=np.float32),
-                np.ascontiguousarray(ld, dtype=np.float32),
-                dists=np.ascontiguousarray(np.asarray(dists)[todo], dtype=np.float32),
-                query=query,
-            ))
-            hit[todo[got >= 0]] = 0
-            todo = todo[got < 0]
-        return hit
+        n, k = len(o), len(self.scenes)
+
+        def per_part(x: np.ndarray) -> np.ndarray:  # (n, 3k) -> (k, n, 3) float32, C order
+            return np.ascontiguousarray(x.reshape(n, k, 3).transpose(1, 0, 2), dtype=np.float32)
+
+        lo_all = per_part(o @ self._rot + self._shift)
+        ld_all = per_part(d @ self._rot)
+        t_all = np.ascontiguousarray(dists, dtype=np.float32)
+        # every part sees every ray: a ray another part occludes costs Embree less than
+        # taking it out of the arrays would
+        occluded = np.zeros(n, dtype=bool)
+        for j, scene in enumerate(self.scenes):
+            occluded |= np.asarray(scene.run(lo_all[j], ld_all[j], dists=t_all, query=query)) >= 0
+        return np.where(occluded, 0, -1)
 
 
 class LineRenderer:
@@ -318,13 +426,17 @@ class LineRenderer:
             v, n = prepared.part(int(i), t) if memo else _posed_arrays(p, t)
             parts.append((v, p[1], n, *p[3:8]))
         key = tuple(int(i) for i in sorted(transforms) if prepared[int(i)] is not None)
-        static = prepared.static if memo else None
-        if static is not None and key not in static:
-            static[key] = self._static(parts)
-        st = static[key] if static is not None else None
+        st = prepared.static_for(key) if memo else None
         n_faces = (st or {}).get("n_faces", sum(len(p[1]) for p in parts))
         merged = 0 < n_faces <= merge_faces
-        self._setup(parts, scene=merged, static=st)
+        box = None
+        if memo and parts:
+            # the scene's box from the parts' (cached) boxes: the same floats as the
+            # vertices' own min and max
+            boxes = [prepared.part_box(int(i), np.asarray(transforms[i], dtype=np.float64))
+                     for i in sorted(transforms) if prepared[int(i)] is not None]
+            box = (np.min([b[0] for b in boxes], axis=0), np.max([b[1] for b in boxes], axis=0))
+        self._setup(parts, scene=merged, static=st, box=box)
         if self.n_faces and not merged:
             # one Embree scene per part in its own frame, built once per part and shared by
             # every state: a ray is occluded when any placed part occludes it. Building a
@@ -341,11 +453,14 @@ class LineRenderer:
             self._scene = _PartsScene(self._part_scenes)
         return self
 
-    def _setup(self, parts: list, scene: bool = True, static: dict | None = None) -> None:
+    def _setup(
+        self, parts: list, scene: bool = True, static: dict | None = None, box: tuple | None = None
+    ) -> None:
         """Scene arrays from prepared parts (already in the scene's frame).
 
         ``static``: the pose-independent arrays of the same parts (:meth:`_static`),
-        when known: a posed state then only transforms vertices and normals.
+        when known: a posed state then only transforms vertices and normals. ``box``:
+        the vertices' ``(lo, hi)`` when known.
         """
         if static is None:
             static = self._static(parts)
@@ -366,12 +481,15 @@ class LineRenderer:
         self._f1 = static["f1"]
         self._kind = static["kind"]
         self._open = static["open"]
-        self._a = self.vertices[self._edges[:, 0]]
-        self._b = self.vertices[self._edges[:, 1]]
-        self._c = self.vertices[static["opp"]]
+        # edge end points are gathered per view, for the candidate edges only: a posed
+        # state is drawn once or a few times, and most of its edges are smooth
+        self._opp = static["opp"]
         self._feature_size = self._component_sizes(static["components"])
         self._scene = self._embree(self.vertices[self.faces]) if scene else None
-        extent = float(np.ptp(self.vertices, axis=0).max()) if len(self.vertices) else 1.0
+        if box is not None:
+            extent = float((box[1] - box[0]).max())
+        else:
+            extent = float(np.ptp(self.vertices, axis=0).max()) if len(self.vertices) else 1.0
         self._extent = max(extent, 1e-300)
 
     @staticmethod
@@ -447,7 +565,11 @@ class LineRenderer:
     @staticmethod
     def _embree(triangles: np.ndarray):
 
-        scene = rtcore_scene.EmbreeScene(robust=True)
+        global _DEVICE
+        if _DEVICE is None:
+            _DEVICE = rtcore.EmbreeDevice()
+        # one Embree device per process: a scene of its own device costs ~0.4 ms more
+        scene = rtcore_scene.EmbreeScene(_DEVICE, robust=True)
         mesh_construction.TriangleMesh(scene, np.ascontiguousarray(triangles, dtype=np.float32))
         return scene
 
@@ -511,7 +633,7 @@ class LineRenderer:
         idx = np.flatnonzero(cand)
         if len(idx) == 0:
             return img
-        a3, b3 = self._a[idx], self._b[idx]
+        a3, b3 = self.vertices[self._edges[idx, 0]], self.vertices[self._edges[idx, 1]]
         # outer-contour candidates: silhouettes and open boundaries (the surface lies on
         # one known side), and on open parts any feature edge (either side may be empty)
         sided = sil[idx] | (kind[idx] == _BOUNDARY)
@@ -545,7 +667,7 @@ class LineRenderer:
         if pe.any():
             # sided edges: make the normal point away from the surface
             sd = np.flatnonzero(sided)
-            pc, _ = camera.project(self._c[idx[sd]])
+            pc, _ = camera.project(self.vertices[self._opp[idx[sd]]])
             flip = np.einsum("ij,ij->i", pc - pa[sd], nrm[sd]) > 0
             nrm[sd[flip]] *= -1.0
             sel = np.flatnonzero(pe)

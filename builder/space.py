@@ -82,6 +82,7 @@ class AssemblySpace:
                 self.own_slot[owner] = k
         self._collide: dict = {}
         self._pose_ids: dict = {}
+        self._same: dict = {}  # same_pose by relative pose
         self._options: dict = {}
         self._attach: dict = {}
         self._rel: dict = {}
@@ -142,13 +143,24 @@ class AssemblySpace:
         """``deviation(g, a, b) <= same_tol``, first on a few samples: a max over some
         already past the tolerance decides (most near-signature candidates differ)."""
         rep = self.rep_of[g]
+        rel = geometry.invert(rep_pose_b) @ rep_pose_a
+        # the answer depends on the relative pose only, and the same few recur (a
+        # symmetric part turned onto itself from placement after placement): memoized
+        # by the relative pose to 1e-6 of the furniture's size, as placement ids are
+        key = (rep, np.round(rel[:3] / (1e-6 * self.size)).astype(np.int64).tobytes())
+        hit = self._same.get(key)
+        if hit is not None:
+            return hit
         few = self.samples[rep][:_FEW]
+        hit = True
         if len(self.samples[rep]) > 4 * _FEW:
-            rel = geometry.invert(rep_pose_b) @ rep_pose_a
             pts = geometry.transform_points(rel, few)
             if float(self.queries[rep].distance(pts).max()) > self.same_tol:
-                return False
-        return self.deviation(g, rep_pose_a, rep_pose_b) <= self.same_tol
+                hit = False
+        if hit:
+            hit = self.deviation(g, rep_pose_a, rep_pose_b) <= self.same_tol
+        self._same[key] = hit
+        return hit
 
     def _signature(self, g: int, rep_pose: np.ndarray) -> np.ndarray:
         """``(12,)``: world centroid and second-moment matrix of the rep at a pose.

@@ -180,7 +180,7 @@ def test_physics_shortcuts_answer_as_the_full_tests(table):
     f, _ = table
     sp = AssemblySpace(f, EnumerationConfig())
     rng = np.random.default_rng(3)
-    checked, same = 0, set()
+    checked, same, memo_hits = 0, set(), 0
     for _ in range(300):
         a, b = (int(i) for i in rng.choice(f.n_parts, size=2, replace=False))
         pose_a = f.parts[a].target
@@ -204,5 +204,13 @@ def test_physics_shortcuts_answer_as_the_full_tests(table):
         rep_b = rep_b @ geometry.invert(f.to_rep[b])
         got = sp.same_pose(g, rep_a, rep_b)
         assert got == (sp.deviation(g, rep_a, rep_b) <= sp.same_tol)
+        # both moved by one rigid motion: the same relative pose, answered from the memo
+        m = geometry.rot_z(float(rng.uniform(0, 360)))
+        m[:3, 3] = rng.normal(scale=sp.size, size=3)
+        hits = len(sp._same)
+        assert sp.same_pose(g, m @ rep_a, m @ rep_b) == got
+        assert got == (sp.deviation(g, m @ rep_a, m @ rep_b) <= sp.same_tol)
+        memo_hits += len(sp._same) == hits
         same.add(got)
     assert checked > 0 and same == {True, False}  # both answers were tested
+    assert memo_hits > 250

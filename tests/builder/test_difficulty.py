@@ -136,6 +136,14 @@ def test_memoized_posed_parts_draw_what_fresh_ones_draw(bookcase):
             b = render.LineRenderer.posed(plain, t, f.id, merge_faces=merge)
             assert np.array_equal(a.vertices, b.vertices)
             assert np.array_equal(a._normals, b._normals)
+            # the static arrays put together from per-part pieces are _static's own
+            for name in ("faces", "edges", "f0", "f1", "kind", "open"):
+                x, y = getattr(a, "_" + name if name != "faces" else name), getattr(
+                    b, "_" + name if name != "faces" else name)
+                assert np.array_equal(x, y) and x.dtype == y.dtype, name
+            assert np.array_equal(a.vertices[a._opp], b.vertices[b._opp])
+            assert a._n_smooth == b._n_smooth and a._extent == b._extent
+            assert np.array_equal(a._feature_size, b._feature_size)
             cam = drawer._cam(float(rng.uniform(0, 360)), 128)
             assert np.array_equal(a.render(cam), b.render(cam))
         assert len(memo.posed) > 0 and memo.posed.nbytes <= render.POSED_BYTES
@@ -228,3 +236,36 @@ def test_mining_gives_up_on_a_furniture_without_subtle_states(bookcase):
     found, tried = _mine(bookcase, shelf * 3 + hopeless, stop_after=10, min_rate=0.1)
     assert len(found) >= 3 and all(m.pool_index < 3 for m in found)
     assert all(difficulty.Tiers().subtle(m.outline_iou, m.line_f1) for m in found)
+
+
+def test_parts_scene_answers_each_part_queried_in_its_own_frame(bookcase):
+    # the per-part scene moves every ray into every part's frame with one matrix product
+    # and asks every part about every ray: the answer must be the one of asking each
+    # part alone, in its frame, and of one merged scene of the posed parts
+    from builder import render
+
+    f, drawer = bookcase
+    rng = np.random.default_rng(5)
+    poses = _moved(f, rng)
+    t = drawer._transforms(poses)
+    r = render.LineRenderer.posed(drawer._prepared, t, f.id, merge_faces=0)
+    eye = np.array([0.3, -2.5, 1.1])
+    targets = r.vertices[rng.integers(len(r.vertices), size=400)] + rng.normal(0, 0.05, (400, 3))
+    d = targets - eye
+    dist = np.linalg.norm(d, axis=1)
+    d /= dist[:, None]
+    o32 = np.ascontiguousarray(np.broadcast_to(eye, d.shape), dtype=np.float32)
+    d32 = np.ascontiguousarray(d, dtype=np.float32)
+    tfar = np.ascontiguousarray(dist, dtype=np.float32)
+    got = np.asarray(r._scene.run(o32, d32, dists=tfar, query="OCCLUDED")) >= 0
+    alone = np.zeros(len(d), dtype=bool)
+    for scene, inv in r._part_scenes:
+        lo = o32.astype(np.float64) @ inv[:3, :3].T + inv[:3, 3]
+        ld = d32.astype(np.float64) @ inv[:3, :3].T
+        hit = scene.run(lo.astype(np.float32), ld.astype(np.float32), dists=tfar, query="OCCLUDED")
+        alone |= np.asarray(hit) >= 0
+    assert np.array_equal(got, alone)
+    assert 0 < got.sum() < len(got)  # both answers occur
+    merged = render.LineRenderer.posed(drawer._prepared, t, f.id, merge_faces=10**9)
+    same = np.asarray(merged._scene.run(o32, d32, dists=tfar, query="OCCLUDED")) >= 0
+    assert (same == got).mean() > 0.98  # float32 rounding of grazing rays only
