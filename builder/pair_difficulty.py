@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from builder import camera, difficulty, pairs, schema
+from builder import difficulty, pairs, schema
 from builder.geometry import rng_for
 
 
@@ -134,7 +134,7 @@ class UnitTiers:
             s, vs = by_state[sid]
             renderer = self.drawer.renderer(s.pose_map())
             for v in sorted(set(vs)):
-                img = renderer.render(camera.Camera(self.azimuths[v], size=self.cfg.view_size))
+                img = renderer.render(self.drawer._cam(self.azimuths[v], self.cfg.view_size))
                 o, lf = difficulty.compare(img, self.reference(v))
                 pairs[f"{sid}|{self.views[v]['view_id']}"] = [o, lf, chamfer(sid)]
         mined = [
