@@ -275,7 +275,9 @@ class StateDrawer:
         self._cams = {}
         self._hulls2d = LRUCache(HULLS_2D_BYTES)
 
-    def _cam(self, az: float, size: int) -> camera.Camera:
+    def camera(self, az: float, size: int) -> camera.Camera:
+        """The view protocol's camera at azimuth ``az`` (degrees), ``size`` px: one
+        object per (azimuth, size), so its eye and rotation are computed once."""
         key = (float(az), int(size))
         if key not in self._cams:
             self._cams[key] = camera.Camera(float(az), size=int(size))
@@ -307,7 +309,7 @@ class StateDrawer:
             if hull is None:
                 t = self.f.normalization @ pose
                 v = self._hull_points(int(i)) @ t[:3, :3].T + t[:3, 3]
-                uv, _ = self._cam(azimuth, res).project(v)
+                uv, _ = self.camera(azimuth, res).project(v)
                 hull = cv2.convexHull(np.rint((uv - 0.5) * 16).astype(np.int32))
                 self._hulls2d.put(key, hull)
             cv2.fillConvexPoly(img, hull, 255, lineType=cv2.LINE_8, shift=4)
@@ -429,7 +431,7 @@ def mine_subtle(
             renderer = drawer.renderer(poses)
             # the view with the cheap outline closest to the complete's first
             for _, v in sorted(cheap, key=lambda c: (-c[0], c[1])):
-                img = renderer.render(drawer._cam(views[v], drawer.size))
+                img = renderer.render(drawer.camera(views[v], drawer.size))
                 o, lf = compare(img, reference[v])
                 if tiers.subtle(o, lf):
                     found.append(Mined(idx, v, o, lf))

@@ -140,7 +140,7 @@ class UnitTiers:
             s, vs = by_state[sid]
             renderer = self.drawer.renderer(s.pose_map())
             for v in sorted(set(vs)):
-                img = renderer.render(self.drawer._cam(self.azimuths[v], self.cfg.view_size))
+                img = renderer.render(self.drawer.camera(self.azimuths[v], self.cfg.view_size))
                 o, lf = difficulty.compare(img, self.reference(v))
                 pairs[f"{sid}|{self.views[v]['view_id']}"] = [o, lf, chamfer(sid)]
         mined = [

@@ -18,7 +18,7 @@ def bookcase():
 
 
 def _draw(drawer, poses, azimuth):
-    return drawer.renderer(poses).render(drawer._cam(azimuth, drawer.size))
+    return drawer.renderer(poses).render(drawer.camera(azimuth, drawer.size))
 
 
 def _measure(bookcase, azimuth):
@@ -73,7 +73,7 @@ def test_posed_renderer_draws_what_the_full_constructor_draws(bookcase):
 
     f, drawer = bookcase
     poses = {p.index: p.target for p in f.parts if p.index != 2}
-    full = render.LineRenderer.from_furniture(f, poses).render(drawer._cam(35.0, 256))
+    full = render.LineRenderer.from_furniture(f, poses).render(drawer.camera(35.0, 256))
     assert np.array_equal(_draw(drawer, poses, 35.0), full)
 
 
@@ -102,7 +102,7 @@ def test_one_merged_scene_draws_what_per_part_scenes_draw(bookcase):
         per_part = render.LineRenderer.posed(drawer._prepared, t, f.id, merge_faces=0)
         assert merged._scene is not None and per_part._part_scenes
         for az in (0.0, 35.0, 200.0):
-            cam = drawer._cam(az, 256)
+            cam = drawer.camera(az, 256)
             assert np.array_equal(merged.render(cam), per_part.render(cam))
 
 
@@ -144,7 +144,7 @@ def test_memoized_posed_parts_draw_what_fresh_ones_draw(bookcase):
             assert np.array_equal(a.vertices[a._opp], b.vertices[b._opp])
             assert a._n_smooth == b._n_smooth and a._extent == b._extent
             assert np.array_equal(a._feature_size, b._feature_size)
-            cam = drawer._cam(float(rng.uniform(0, 360)), 128)
+            cam = drawer.camera(float(rng.uniform(0, 360)), 128)
             assert np.array_equal(a.render(cam), b.render(cam))
         assert len(memo.posed) > 0 and memo.posed.nbytes <= render.POSED_BYTES
 
