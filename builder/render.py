@@ -180,6 +180,7 @@ def _static_piece(p: list) -> dict:
     """The pose-independent arrays of one prepared part in its own indices, split into
     smooth (``_s``) and feature (``_k``) edges, for :func:`_compose_static`."""
     v, f, _, ev, f0, f1, k, closed = p[:8]
+    # the vertex of f0 opposite the edge tells which side of the edge the surface lies on
     tri = f[f0]
     opp = np.where((tri != ev[:, :1]) & (tri != ev[:, 1:]), tri, -1).max(axis=1)
     out = {"n_vertices": len(v), "faces": f, "closed": closed}
@@ -196,11 +197,11 @@ def _static_piece(p: list) -> dict:
 
 
 def _compose_static(pieces: list) -> dict:
-    """:meth:`LineRenderer._static` of parts from their :func:`_static_piece`: the global
-    order is every part's smooth edges, then every part's feature edges, each in part
-    order, as the kind sort of ``_static`` leaves them. Parts share no vertex, so a
-    feature-edge set never spans two parts and the sets are the parts' own (their
-    numbering differs; :meth:`LineRenderer._component_sizes` gives the same sizes)."""
+    """:meth:`LineRenderer._static` of parts from their :func:`_static_piece`: edges sorted
+    by kind for cheap per-view masks, every part's smooth edges first, then every part's
+    feature edges, each in part order (the order a stable sort of the concatenated
+    parts by kind gives). Parts share no vertex, so a feature-edge set never spans two
+    parts: the sets are the parts' own."""
     v_off, f_off = [], []
     nv = nf = 0
     for q in pieces:
@@ -245,6 +246,8 @@ def _compose_static(pieces: list) -> dict:
         "f0": both("f0", "f"),
         "f1": both("f1", "f"),
         "kind": both("kind"),
+        # an open (or inconsistently wound) part can show its back faces: never cull its
+        # creases by facing
         "open": np.concatenate(
             [np.full(len(q["edges_" + t]), not q["closed"]) for t in ("s", "k") for q in pieces]
         ),
@@ -271,9 +274,9 @@ class _Prepared(list):
 
     def static_for(self, key: tuple) -> dict:
         """:meth:`LineRenderer._static` of the parts ``key`` (sorted part indices, none of
-        them ``None``), put together from each part's own pieces (:func:`_static_piece`)
-        instead of recomputed: the same arrays, element for element, at a fraction of
-        the cost (incomplete states meet a new set of parts in almost every state)."""
+        them ``None``), each part's :func:`_static_piece` computed once: incomplete
+        states meet a new set of parts in almost every state, and only the putting
+        together is new."""
         if key not in self.static:
             for i in key:
                 if i not in self._pieces:
@@ -415,26 +418,23 @@ class LineRenderer:
             raise ConfigError(f"unknown style option: {exc}") from None
         self.style.check()
         self.name = name
-        parts = []
         # a plain list of prepared parts (no memos) is accepted too
         memo = isinstance(prepared, _Prepared)
-        for i in sorted(transforms):
-            p = prepared[int(i)]
-            if p is None:
-                continue
-            t = np.asarray(transforms[i], dtype=np.float64)
-            v, n = prepared.part(int(i), t) if memo else _posed_arrays(p, t)
+        # (index, prepared part, transform) of each placed part that has faces
+        placed = [(int(i), prepared[int(i)], np.asarray(transforms[i], dtype=np.float64))
+                  for i in sorted(transforms) if prepared[int(i)] is not None]
+        parts = []
+        for i, p, t in placed:
+            v, n = prepared.part(i, t) if memo else _posed_arrays(p, t)
             parts.append((v, p[1], n, *p[3:8]))
-        key = tuple(int(i) for i in sorted(transforms) if prepared[int(i)] is not None)
-        st = prepared.static_for(key) if memo else None
+        st = prepared.static_for(tuple(i for i, _, _ in placed)) if memo else None
         n_faces = (st or {}).get("n_faces", sum(len(p[1]) for p in parts))
         merged = 0 < n_faces <= merge_faces
         box = None
-        if memo and parts:
+        if memo and placed:
             # the scene's box from the parts' (cached) boxes: the same floats as the
             # vertices' own min and max
-            boxes = [prepared.part_box(int(i), np.asarray(transforms[i], dtype=np.float64))
-                     for i in sorted(transforms) if prepared[int(i)] is not None]
+            boxes = [prepared.part_box(i, t) for i, _, t in placed]
             box = (np.min([b[0] for b in boxes], axis=0), np.max([b[1] for b in boxes], axis=0))
         self._setup(parts, scene=merged, static=st, box=box)
         if self.n_faces and not merged:
@@ -442,13 +442,9 @@ class LineRenderer:
             # every state: a ray is occluded when any placed part occludes it. Building a
             # scene costs ~1.7 us per triangle, more than the extra queries.
             self._part_scenes = []
-            for i in sorted(transforms):
-                p = prepared[int(i)]
-                if p is None:
-                    continue
+            for _, p, t in placed:
                 if len(p) == 8:
                     p.append(self._embree(p[0][p[1]]))
-                t = np.asarray(transforms[i], dtype=np.float64)
                 self._part_scenes.append((p[8], np.linalg.inv(t)))
             self._scene = _PartsScene(self._part_scenes)
         return self
@@ -495,46 +491,9 @@ class LineRenderer:
     @staticmethod
     def _static(parts: list) -> dict:
         """The pose-independent arrays of a scene of prepared parts: faces, candidate
-        edges sorted by kind, opposite vertices and feature-edge components."""
-        faces = []
-        e_verts, e_f0, e_f1, e_kind, e_open = [], [], [], [], []
-        v_off = f_off = 0
-        for v, f, _, ev, f0, f1, k, closed in (p[:8] for p in parts):
-            faces.append(f + v_off)
-            e_verts.append(ev + v_off)
-            e_f0.append(f0 + f_off)
-            e_f1.append(f1 + f_off)
-            e_kind.append(k)
-            # an open (or inconsistently wound) part can show its back faces: never cull
-            # its creases by facing
-            e_open.append(np.full(len(ev), not closed))
-            v_off += len(v)
-            f_off += len(f)
-        if f_off == 0:
-            return {"n_faces": 0}
-        faces = np.concatenate(faces)
-        kind = np.concatenate(e_kind)
-        # keep only edges that can ever be drawn, sorted by kind for cheap per-view masks
-        keep = np.flatnonzero(kind != _SMOOTH)
-        smooth = np.flatnonzero(kind == _SMOOTH)
-        order = np.concatenate([smooth, keep])
-        edges = np.concatenate(e_verts)[order]
-        f0 = np.concatenate(e_f0)[order]
-        # the vertex of f0 opposite the edge tells which side of the edge the surface lies on
-        tri = faces[f0]
-        opp = np.where((tri != edges[:, :1]) & (tri != edges[:, 1:]), tri, -1).max(axis=1)
-        return {
-            "n_faces": f_off,
-            "faces": faces,
-            "n_smooth": len(smooth),
-            "edges": edges,
-            "f0": f0,
-            "f1": np.concatenate(e_f1)[order],
-            "kind": kind[order],
-            "open": np.concatenate(e_open)[order],
-            "opp": opp,
-            "components": LineRenderer._components(edges[len(smooth) :]),
-        }
+        edges sorted by kind, opposite vertices and feature-edge components (each
+        part's :func:`_static_piece`, put together by :func:`_compose_static`)."""
+        return _compose_static([_static_piece(p) for p in parts])
 
     @staticmethod
     def _components(edges: np.ndarray) -> tuple | None:

@@ -119,6 +119,36 @@ def _moved(f, rng):
     return poses
 
 
+def _static_by_global_sort(parts):
+    """The static arrays as the renderer first computed them, for the whole scene at
+    once (a stable sort of all edges by kind): the oracle for the per-part pieces."""
+    from builder import render
+
+    faces, ev, f0, f1, kind, open_ = [], [], [], [], [], []
+    v_off = f_off = 0
+    for v, f, _, e, a, b, k, closed in (p[:8] for p in parts):
+        faces.append(f + v_off)
+        ev.append(e + v_off)
+        f0.append(a + f_off)
+        f1.append(b + f_off)
+        kind.append(k)
+        open_.append(np.full(len(e), not closed))
+        v_off += len(v)
+        f_off += len(f)
+    faces, kind = np.concatenate(faces), np.concatenate(kind)
+    order = np.concatenate([np.flatnonzero(kind == 0), np.flatnonzero(kind != 0)])
+    edges, f0 = np.concatenate(ev)[order], np.concatenate(f0)[order]
+    tri = faces[f0]
+    opp = np.where((tri != edges[:, :1]) & (tri != edges[:, 1:]), tri, -1).max(axis=1)
+    n_smooth = int((kind == 0).sum())
+    return {
+        "faces": faces, "edges": edges, "f0": f0, "f1": np.concatenate(f1)[order],
+        "kind": kind[order], "open": np.concatenate(open_)[order], "opp": opp,
+        "n_smooth": n_smooth,
+        "components": render.LineRenderer._components(edges[n_smooth:]),
+    }
+
+
 def test_memoized_posed_parts_draw_what_fresh_ones_draw(bookcase):
     # a state's parts are posed once per (part, pose) and reused by later states: the
     # floats, and so the drawings, must be those of posing them afresh
@@ -136,14 +166,18 @@ def test_memoized_posed_parts_draw_what_fresh_ones_draw(bookcase):
             b = render.LineRenderer.posed(plain, t, f.id, merge_faces=merge)
             assert np.array_equal(a.vertices, b.vertices)
             assert np.array_equal(a._normals, b._normals)
-            # the static arrays put together from per-part pieces are _static's own
-            for name in ("faces", "edges", "f0", "f1", "kind", "open"):
-                x, y = getattr(a, "_" + name if name != "faces" else name), getattr(
-                    b, "_" + name if name != "faces" else name)
-                assert np.array_equal(x, y) and x.dtype == y.dtype, name
-            assert np.array_equal(a.vertices[a._opp], b.vertices[b._opp])
-            assert a._n_smooth == b._n_smooth and a._extent == b._extent
-            assert np.array_equal(a._feature_size, b._feature_size)
+            # the static arrays put together from per-part pieces are those of sorting
+            # the whole scene's edges at once
+            parts = [(v, p[1], n, *p[3:8]) for (v, n), p in (
+                (render._posed_arrays(memo[i], t[i]), memo[i]) for i in sorted(t))]
+            want = _static_by_global_sort(parts)
+            for r in (a, b):
+                for name in ("faces", "edges", "f0", "f1", "kind", "open"):
+                    got = getattr(r, name if name == "faces" else "_" + name)
+                    assert np.array_equal(got, want[name]) and got.dtype == want[name].dtype
+                assert np.array_equal(r._opp, want["opp"]) and r._n_smooth == want["n_smooth"]
+                assert np.array_equal(r._feature_size, r._component_sizes(want["components"]))
+            assert a._extent == b._extent
             cam = drawer.camera(float(rng.uniform(0, 360)), 128)
             assert np.array_equal(a.render(cam), b.render(cam))
         assert len(memo.posed) > 0 and memo.posed.nbytes <= render.POSED_BYTES
