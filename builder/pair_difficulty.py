@@ -79,17 +79,13 @@ class UnitTiers:
                 states[i] = e.pool[i].node.to_state(e.space)
             return states[i]
 
-        def poses(i: int) -> dict:
-            # a tried state's poses, without the rest of its state (ids, errors): most
-            # tried states are not kept. The same arrays as ``state(i).pose_map()``.
-            node = e.pool[i].node
-            return {j: e.space.part_pose(j, *node.assign[j]) for j in node.placed()}
-
         complete = e.complete.pose_map()
         cheap = _Lazy(lambda v: self.drawer.cheap_outline(complete, self.azimuths[v]))
         refs = _Lazy(self.reference)
         found = difficulty.mine_subtle(
-            self.drawer, e.pool, poses, self.azimuths, refs, cheap,
+            # a tried state's poses only: most tried states are not kept
+            self.drawer, e.pool, lambda i: e.pool[i].node.pose_map(e.space), self.azimuths,
+            refs, cheap,
             quota=quota, tiers=self.cfg.tiers,
             rng=rng_for(self.cfg.seed, "mine-subtle", schema.split_seed_key(self.spec.split),
                         self.f.id),

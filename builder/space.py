@@ -53,6 +53,7 @@ class AssemblySpace:
 
         self.f, self.cfg = f, cfg
         self.size = f.extent
+        self._quantum = 1e-6 * self.size  # memo keys: poses equal to this are one
         self.same_tol = cfg.same_tol * self.size
         self.pen_tol = cfg.penetration_tol * self.size
         self.group_of = f.group_of
@@ -145,9 +146,8 @@ class AssemblySpace:
         rep = self.rep_of[g]
         rel = geometry.invert(rep_pose_b) @ rep_pose_a
         # the answer depends on the relative pose only, and the same few recur (a
-        # symmetric part turned onto itself from placement after placement): memoized
-        # by the relative pose to 1e-6 of the furniture's size, as placement ids are
-        key = (rep, np.round(rel[:3] / (1e-6 * self.size)).astype(np.int64).tobytes())
+        # symmetric part turned onto itself from placement after placement)
+        key = (rep, self._rel_key(rel))
         hit = self._same.get(key)
         if hit is not None:
             return hit
@@ -174,10 +174,23 @@ class AssemblySpace:
         m = (r * values) @ r.T
         return np.concatenate([rep_pose[:3, :3] @ c + rep_pose[:3, 3], m.ravel()])
 
+    def _pose_key(self, pose: np.ndarray) -> bytes:
+        """A pose's top three rows rounded to 1e-6 of the furniture's size, as a memo key:
+        poses reached along different paths differ only by float rounding."""
+        return np.round(pose[:3] / self._quantum).astype(np.int64).tobytes()
+
+    def _rel_key(self, rel: np.ndarray) -> bytes:
+        """A relative pose as a memo key: rotation to 1e-6, translation to 1e-6 of the
+        furniture's size (far below the 1 % tolerances the tests compare with)."""
+        q = np.empty(12)
+        q[:9] = rel[:3, :3].ravel() * 1e6
+        q[9:] = rel[:3, 3] / self._quantum
+        return np.round(q).astype(np.int64).tobytes()
+
     def placement_id(self, g: int, rep_pose: np.ndarray) -> int:
         """Id of an equal existing placement of group ``g``, registering a new one if none."""
         # the same pose reached along another path: no geometry needed
-        qkey = (g, np.round(rep_pose[:3] / (1e-6 * self.size)).astype(np.int64).tobytes())
+        qkey = (g, self._pose_key(rep_pose))
         hit = self._pose_ids.get(qkey)
         if hit is not None:
             return hit
@@ -452,8 +465,7 @@ class AssemblySpace:
         # correct connector at its slot: snap within that connection's own residual
         if self.is_slot(ga, pa) and self.slot_owner[ga][pa] == a and not (flip_a or flip_b):
             # interchangeable parts reach the same pose through the same site: look once
-            grid = np.round(rep_pose[:3] / (1e-6 * self.size)).astype(np.int64)
-            qkey = (a, sa, gb, grid.tobytes())
+            qkey = (a, sa, gb, self._pose_key(rep_pose))
             if qkey in self._snap:
                 pid = self._snap[qkey]
             else:
@@ -502,7 +514,6 @@ class MemoizedSpace(AssemblySpace):
         self._rel_deep: dict = {}
         self._boxes: dict = {}
         self._balls: dict = {}
-        self._quantum = 1e-6 * f.extent
         self._poses: dict = {}
         self._grids: dict = {}
         super().__init__(f, cfg)
@@ -612,12 +623,6 @@ class MemoizedSpace(AssemblySpace):
             c = (pr.min(axis=0) + pr.max(axis=0)) / 2.0
             ball = self._balls[part] = (c, float(np.linalg.norm(pr - c, axis=1).max()))
         return ball
-
-    def _rel_key(self, rel: np.ndarray) -> bytes:
-        q = np.empty(12)
-        q[:9] = rel[:3, :3].ravel() * 1e6
-        q[9:] = rel[:3, 3] / self._quantum
-        return np.round(q).astype(np.int64).tobytes()
 
     def deviation(self, g, rep_pose_a, rep_pose_b) -> float:
         rel = geometry.invert(rep_pose_b) @ rep_pose_a

@@ -463,6 +463,11 @@ class _Node:
             errors = tuple(sorted({s.family for s in self.steps} - {CORRECT}))
         return errors
 
+    def pose_map(self, sp: AssemblySpace) -> dict[int, np.ndarray]:
+        """Placed part -> its pose: :meth:`AssemblyState.pose_map` of :meth:`to_state`,
+        without building the rest of the state (the miner tries thousands of them)."""
+        return {i: sp.part_pose(i, *self.assign[i]) for i in self.placed()}
+
     def to_state(self, sp: AssemblySpace) -> AssemblyState:
         placed = tuple(self.placed())
         wrong = tuple(self.wrong(sp))
@@ -473,7 +478,7 @@ class _Node:
         else:
             kind = INCOMPLETE
         errors = self._errors(wrong)
-        poses = np.stack([sp.part_pose(i, *self.assign[i]) for i in placed])
+        poses = np.stack(list(self.pose_map(sp).values()))
         entries = [
             (g, sp.placements[g][pid]) for g, pid in (a for a in self.assign if a is not None)
         ]
