@@ -9,6 +9,8 @@ negatives :func:`make_pairs` will draw (same generator, same pools).
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import cv2
@@ -79,15 +81,28 @@ class _ViewDrawings:
             )
         return self._chamfer[key]
 
-    def get(self, path: str):
+    def prefetch(self, paths, workers: int | None = None) -> None:
+        """Read the views at ``paths`` not read yet, ``workers`` threads at once."""
+        todo = sorted(set(paths) - self._memo.keys())
+        workers = workers or os.cpu_count() or 1
+        if workers == 1 or len(todo) < 2:
+            for path in todo:
+                self.get(path)
+            return
+        with ThreadPoolExecutor(workers) as pool:
+            self._memo.update(zip(todo, pool.map(self._read, todo), strict=True))
 
+    def get(self, path: str):
         if path not in self._memo:
-            img = cv2.imread(str(self.root / path), cv2.IMREAD_GRAYSCALE)
-            if img is None:
-                raise DatasetError(f"{self.root / path}: unreadable view")
-            # packed: a version-2 build compares ~25,000 views (384 kB each unpacked)
-            self._memo[path] = difficulty.PackedDrawing.of(img)
+            self._memo[path] = self._read(path)
         return self._memo[path]
+
+    def _read(self, path: str):
+        img = cv2.imread(str(self.root / path), cv2.IMREAD_GRAYSCALE)
+        if img is None:
+            raise DatasetError(f"{self.root / path}: unreadable view")
+        # packed: a version-2 build compares ~25,000 views (384 kB each unpacked)
+        return difficulty.PackedDrawing.of(img)
 
 
 def make_pairs(cfg: VersionConfig, records: list[dict], root: Path | None = None) -> list[dict]:
@@ -115,14 +130,14 @@ def make_pairs(cfg: VersionConfig, records: list[dict], root: Path | None = None
     tiers = cfg.tiers
     drawings = _ViewDrawings(root) if (tiers is not None and root is not None) else None
     view_at = {r["furniture_id"]: {v["azimuth"]: v for v in r["views"]} for r in ok}
-    pairs = []
-    tol = cfg.hard_stat_tolerance
+    # first every furniture's draws, then its other furniture's views read at once (a
+    # thread pool: PNG decoding and the masks' OpenCV calls release the GIL), then rows
+    drawn = []
     for split in schema.SPLITS:
         for r in sorted((r for r in ok if r["split"] == split), key=lambda r: r["furniture_id"]):
             fid, cls = r["furniture_id"], r["class"]
             rng = rng_for(cfg.seed, "pairs", schema.split_seed_key(split), fid)
             k = cfg.pairs_per_furniture[split]
-            _, pos = complete[fid]
             others = _other_furniture(fid, cls, split, ok)
             pools = {
                 "incomplete": [
@@ -141,74 +156,96 @@ def make_pairs(cfg: VersionConfig, records: list[dict], root: Path | None = None
                 (kind, *pools[kind][i], views[v])
                 for kind, i, v in draw_negatives(rng, k, sizes, len(views))
             ]
-            measured = (r.get("difficulty") or {}).get("pairs", {})
-            ref_cloud = (r.get("difficulty") or {}).get("chamfer_cloud")
-            diff = []
-            for kind, rec, s, v in negatives:
-                d = None
-                if tiers is None:
-                    pass
-                elif kind != "other_furniture":
-                    d = measured.get(f"{s['state_id']}|{v['view_id']}")
-                else:
-                    d = _other_difficulty(drawings, rec, view_at, v, fid, ref_cloud)
-                diff.append(d)
-            mined = (r.get("difficulty") or {}).get("mined", []) if tiers is not None else []
-            by_id = {s["state_id"]: s for s in r["states"]}
-            view_by_id = {v["view_id"]: v for v in views}
-            n_regular = len(negatives)
-            for m in mined:
-                negatives.append((m["kind"], r, by_id[m["state_id"]], view_by_id[m["view_id"]]))
-                diff.append([m["outline_iou"], m["line_f1"], m["chamfer"]])
-            pe, ps = pos["stats"]
-            rows = []
-            n_hard = [0, 0]  # among the K, among the mined
-            n_subtle = n_ambiguous = 0
-            for j, ((kind, rec, s, v), d) in enumerate(zip(negatives, diff, strict=True)):
-                e, sp = s["stats"]
-                full = kind == "other_furniture" or s["n_placed"] == rec["n_parts"]
-                hard = bool(full and abs(e / pe - 1) <= tol and abs(sp / ps - 1) <= tol)
-                n_hard[j >= n_regular] += hard
-                subtle = bool(d is not None and tiers.subtle(d[0], d[1]))
-                ambiguous = bool(d is not None and tiers.ambiguous(d[1]))
-                n_subtle += subtle
-                n_ambiguous += ambiguous
-                rows.append(
-                    (f"{split}-{fid}-n{j:05d}", v, s["state_id"], rec["furniture_id"], 0, kind,
-                     hard, d, subtle, ambiguous, j >= n_regular)
-                )
-            order = rng.permutation(len(views))
-            for j in range(len(negatives)):
-                v = views[int(order[j % len(views)])]
-                # hard positives: the first of the K's and the first of the mined ones,
-                # so the K's pairs are the same whether or not anything is mined
-                hard = j < n_hard[0] if j < n_regular else j - n_regular < n_hard[1]
-                rows.append(
-                    (f"{split}-{fid}-p{j:05d}", v, pos["state_id"], fid, 1, "positive", hard,
-                     None, j < n_subtle, j < n_ambiguous, False)
-                )
-            for pid, v, sid, sfid, label, kind, hard, d, subtle, ambiguous, was_mined in rows:
-                pairs.append(
-                    {
-                        "pair_id": pid,
-                        "split": split,
-                        "furniture_id": fid,
-                        "class": cls,
-                        "view_id": v["view_id"],
-                        "state_id": sid,
-                        "state_furniture_id": sfid,
-                        "label": label,
-                        "negative_kind": kind,
-                        "hard": hard,
-                        "outline_iou": None if d is None else d[0],
-                        "line_f1": None if d is None else d[1],
-                        "chamfer": None if d is None else d[2],
-                        "subtle": subtle,
-                        "ambiguous": ambiguous,
-                        "mined": was_mined,
-                    }
-                )
+            drawn.append((split, r, rng, negatives))
+    if drawings is not None:
+        drawings.prefetch(
+            path
+            for _, r, _, negatives in drawn
+            for kind, rec, _, v in negatives
+            if kind == "other_furniture"
+            for path in _other_paths(rec, view_at, v)
+        )
+    pairs = []
+    tol = cfg.hard_stat_tolerance
+    for split, r, rng, negatives in drawn:
+        fid, cls = r["furniture_id"], r["class"]
+        _, pos = complete[fid]
+        views = r["views"]
+        measured = (r.get("difficulty") or {}).get("pairs", {})
+        ref_cloud = (r.get("difficulty") or {}).get("chamfer_cloud")
+        diff = []
+        for kind, rec, s, v in negatives:
+            d = None
+            if tiers is None:
+                pass
+            elif kind != "other_furniture":
+                d = measured.get(f"{s['state_id']}|{v['view_id']}")
+            else:
+                d = _other_difficulty(drawings, rec, view_at, v, fid, ref_cloud)
+            diff.append(d)
+        mined = (r.get("difficulty") or {}).get("mined", []) if tiers is not None else []
+        by_id = {s["state_id"]: s for s in r["states"]}
+        view_by_id = {v["view_id"]: v for v in views}
+        n_regular = len(negatives)
+        for m in mined:
+            negatives.append((m["kind"], r, by_id[m["state_id"]], view_by_id[m["view_id"]]))
+            diff.append([m["outline_iou"], m["line_f1"], m["chamfer"]])
+        pe, ps = pos["stats"]
+        rows = []
+        n_hard = [0, 0]  # among the K, among the mined
+        n_subtle = n_ambiguous = 0
+        for j, ((kind, rec, s, v), d) in enumerate(zip(negatives, diff, strict=True)):
+            e, sp = s["stats"]
+            full = kind == "other_furniture" or s["n_placed"] == rec["n_parts"]
+            hard = bool(full and abs(e / pe - 1) <= tol and abs(sp / ps - 1) <= tol)
+            n_hard[j >= n_regular] += hard
+            subtle = bool(d is not None and tiers.subtle(d[0], d[1]))
+            ambiguous = bool(d is not None and tiers.ambiguous(d[1]))
+            n_subtle += subtle
+            n_ambiguous += ambiguous
+            rows.append(
+                (f"{split}-{fid}-n{j:05d}", v, s["state_id"], rec["furniture_id"], 0, kind,
+                 hard, d, subtle, ambiguous, j >= n_regular)
+            )
+        order = rng.permutation(len(views))
+        for j in range(len(negatives)):
+            v = views[int(order[j % len(views)])]
+            # hard positives: the first of the K's and the first of the mined ones,
+            # so the K's pairs are the same whether or not anything is mined
+            hard = j < n_hard[0] if j < n_regular else j - n_regular < n_hard[1]
+            rows.append(
+                (f"{split}-{fid}-p{j:05d}", v, pos["state_id"], fid, 1, "positive", hard,
+                 None, j < n_subtle, j < n_ambiguous, False)
+            )
+        for pid, v, sid, sfid, label, kind, hard, d, subtle, ambiguous, was_mined in rows:
+            pairs.append(
+                {
+                    "pair_id": pid,
+                    "split": split,
+                    "furniture_id": fid,
+                    "class": cls,
+                    "view_id": v["view_id"],
+                    "state_id": sid,
+                    "state_furniture_id": sfid,
+                    "label": label,
+                    "negative_kind": kind,
+                    "hard": hard,
+                    "outline_iou": None if d is None else d[0],
+                    "line_f1": None if d is None else d[1],
+                    "chamfer": None if d is None else d[2],
+                    "subtle": subtle,
+                    "ambiguous": ambiguous,
+                    "mined": was_mined,
+                }
+            )
     return sorted(pairs, key=lambda p: p["pair_id"])
+
+
+def _other_paths(other: dict, view_at: dict, view: dict) -> tuple[str, ...]:
+    """The two views :func:`_other_difficulty` compares (none if ``other`` has no view at
+    ``view``'s azimuth)."""
+    ov = view_at[other["furniture_id"]].get(view["azimuth"])
+    return () if ov is None else (ov["path"], view["path"])
 
 
 def _other_difficulty(
