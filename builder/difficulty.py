@@ -363,6 +363,7 @@ def mine_subtle(
     views_per_state: int = 2,
     stop_after: int = 0,
     min_rate: float = 0.0,
+    cheap_slack: float = CHEAP_SLACK,
 ) -> list[Mined]:
     """Up to ``quota`` subtle (state, view) negatives, spread evenly over :func:`stratum`.
 
@@ -384,6 +385,9 @@ def mine_subtle(
         ``min_rate`` subtle negatives per state tried were found: a furniture with
         nothing inside its outline (a stool, a table) would otherwise spend its whole
         ``max_candidates`` on a handful.
+    cheap_slack : float
+        A view is drawn in full when its cheap outline IoU is at least the subtle
+        outline threshold minus this.
     """
     if quota <= 0 or not pool or not views:
         return []
@@ -403,7 +407,7 @@ def mine_subtle(
     found: list[Mined] = []
     got = dict.fromkeys(keys, 0)
     tried = 0
-    cheap_min = tiers.subtle_outline_iou - CHEAP_SLACK
+    cheap_min = tiers.subtle_outline_iou - cheap_slack
     while len(found) < quota and tried < max_candidates:
         active = [k for k in keys if queues[k] and got[k] < share[k]]
         if not active:

@@ -93,6 +93,7 @@ class UnitTiers:
             azimuths_per_state=self.cfg.mine_azimuths_per_state,
             views_per_state=self.cfg.mine_views_per_state,
             stop_after=self.cfg.mine_stop_after, min_rate=self.cfg.mine_min_rate,
+            cheap_slack=self.cfg.mine_cheap_slack,
         )
         regular = {(s.id, v) for s, v in self.own}
         kept = {s.id: s for s in e.states}

@@ -12,7 +12,7 @@ import dataclasses as dc
 from dataclasses import dataclass, field
 
 from builder import procedural, schema
-from builder.difficulty import Tiers
+from builder.difficulty import CHEAP_SLACK, Tiers
 from builder.errors import ConfigError, UnknownNameError
 from builder.states import EnumerationConfig
 
@@ -63,6 +63,10 @@ class VersionConfig:
     #: fewer than ``mine_min_rate`` subtle negatives per state tried were found
     mine_stop_after: int = 0
     mine_min_rate: float = 0.0
+    #: a tried state's view gets its full drawing when its cheap outline IoU reaches the
+    #: subtle outline threshold minus this (:data:`builder.difficulty.CHEAP_SLACK` up to
+    #: 1.3.0 and 2.3.0)
+    mine_cheap_slack: float = CHEAP_SLACK
     #: drawings of posed states (the tiers' measures and mining) come from one Embree
     #: scene of the state's triangles when it has at most this many, else from one scene
     #: per part (0, up to 1.1.0 and 2.1.0: always per part). The two agree up to float32
@@ -100,7 +104,9 @@ class VersionConfig:
 
 
 #: :class:`VersionConfig` fields added after 2.1.0, recorded only when not at their default.
-LATE_VERSION_FIELDS = ("render_merge_faces", "mine_stop_after", "mine_min_rate")
+LATE_VERSION_FIELDS = (
+    "render_merge_faces", "mine_stop_after", "mine_min_rate", "mine_cheap_slack",
+)
 
 
 def _ikea(split_table: dict[str, dict[str, list[str]]]) -> tuple[FurnitureSpec, ...]:
@@ -355,10 +361,48 @@ def _more_mined(prev: VersionConfig, version: str, test_quota: int, test_tries: 
 # 2,160): 0.01 keeps them; version 2's generated benches and chairs (12-16 in 900) stop
 V1_3_0 = _more_mined(V1_2_0, "1.3.0", 360, 6, 0.01)
 V2_3_0 = _more_mined(V2_2_0, "2.3.0", 120, 7, 0.02)
+#: 1.4.0: 1.3.0's mining in less time. The miner's slack was chosen on 1.3.0's train
+#: and validation furniture (12, 2,458 full drawings, 115 subtle negatives found): a
+#: cheap outline IoU of at least 0.91 / 0.92 / 0.93 / 0.94 / 0.95 before the full drawing
+#: keeps 2,458 / 2,266 / 2,059 / 1,864 / 1,661 drawings and 115 / 113 / 112 / 111 / 108
+#: of the negatives. At 3 states tried per negative wanted, test furniture
+#: bookcase_hensvik_0565 still meets its quota (952 states tried in 1.3.0).
+_RELEASE_4 = (
+    "Faster subtle mining: a tried state's view is drawn in full only when its cheap "
+    "outline IoU reaches {cheap} (the subtle threshold minus {slack}, was minus {was_slack}: "
+    "on {prev}'s train and validation furniture 1,864 instead of 2,458 full drawings, 111 "
+    "of the 115 subtle negatives), and test mining tries at most {tries} states per "
+    "negative wanted (was {was_tries}: at most {cap} states, was {was_cap}; "
+    "chair_balser_0115 and table_benno_0141 spent all {was_cap} to find about 50 each). "
+    "Tiers unchanged (subtle: outline_iou >= {thr}, line_f1 <= {f1}). States, views, point "
+    "clouds, USD and MCAP of {prev}'s capped states and its regular pairs are unchanged; "
+    "the mined pairs, and the mined states beyond the cap, are mined anew: MINOR version."
+)
+
+
+def _cheaper_mining(prev: VersionConfig, version: str, slack: float,
+                    test_tries: int) -> VersionConfig:
+    """``prev`` with the miner's slack ``slack`` and ``test_tries`` (:data:`_RELEASE_4`)."""
+    quota = prev.mined_subtle_per_furniture["test"]
+    was_tries = prev.mine_candidates_per_subtle["test"]
+    t = prev.tiers
+    return dataclasses.replace(
+        prev, version=version, release_date="2026-12-20",
+        release_notes=_RELEASE_4.format(
+            cheap=round(t.subtle_outline_iou - slack, 6), slack=slack,
+            was_slack=prev.mine_cheap_slack, prev=prev.version, tries=test_tries,
+            was_tries=was_tries, cap=f"{quota * test_tries:,}", was_cap=f"{quota * was_tries:,}",
+            thr=t.subtle_outline_iou, f1=t.subtle_line_f1),
+        mine_cheap_slack=slack,
+        mine_candidates_per_subtle={**prev.mine_candidates_per_subtle, "test": test_tries},
+    )
+
+
+V1_4_0 = _cheaper_mining(V1_3_0, "1.4.0", 0.01, 3)
 VERSIONS: dict[str, VersionConfig] = {
     v.version: v
     for v in (
-        V1_0_0, V1_1_0, V1_2_0, V1_3_0,
+        V1_0_0, V1_1_0, V1_2_0, V1_3_0, V1_4_0,
         dataclasses.replace(_V2_0_0, superseded_by="2.1.0"), V2_1_0, V2_2_0, V2_3_0,
     )
 }

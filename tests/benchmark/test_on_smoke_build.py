@@ -32,7 +32,7 @@ def test_evaluate_and_leaderboard_on_real_build(smoke_dataset, tmp_path, capsys)
     files = sorted(p.name for p in results.glob("*.json"))
     assert "conformity__silhouette__seed0.json" in files
     rec = json.loads((results / "conformity__random__seed0.json").read_text())
-    assert rec["dataset"]["version"] == "1.3.0+smoke"
+    assert rec["dataset"]["version"] == "1.4.0+smoke"
     for key in ("accuracy", "balanced_accuracy", "auroc", "average_precision", "f1"):
         assert 0.0 <= rec["metrics"][key]["value"] <= 1.0
     # an outside model that is the random baseline scores exactly like it

@@ -303,3 +303,16 @@ def test_parts_scene_answers_each_part_queried_in_its_own_frame(bookcase):
     merged = render.LineRenderer.posed(drawer._prepared, t, f.id, merge_faces=10**9)
     same = np.asarray(merged._scene.run(o32, d32, dists=tfar, query="OCCLUDED")) >= 0
     assert (same == got).mean() > 0.98  # float32 rounding of grazing rays only
+
+
+def test_the_cheap_slack_decides_which_views_get_a_full_drawing(bookcase):
+    # a view whose cheap outline IoU is below the subtle threshold minus the slack is not
+    # drawn: with a negative slack the bar is above 1 and nothing can be found
+    f, _ = bookcase
+    complete = {p.index: p.target for p in f.parts}
+    shelf = [{i: p for i, p in complete.items() if i != SHELF}] * 3
+    found, _ = _mine(bookcase, shelf)
+    assert len(found) >= 3
+    found, tried = _mine(bookcase, shelf, cheap_slack=-0.2)
+    assert found == [] and tried == 3
+    assert len(_mine(bookcase, shelf, cheap_slack=0.5)[0]) == len(_mine(bookcase, shelf)[0])

@@ -52,7 +52,7 @@ def test_superseded_versions_point_to_their_successor():
     from builder import versions
     from builder.errors import ConfigError
 
-    assert versions.resolve(1).version == "1.3.0" and versions.resolve(2).version == "2.3.0"
+    assert versions.resolve(1).version == "1.4.0" and versions.resolve(2).version == "2.3.0"
     assert versions.resolve("1.1").version == "1.1.0"  # still builds
     assert versions.resolve("1.2").version == "1.2.0"
     for old, new in (("1.0.0", "1.1.0"), ("2.0", "2.1.0")):
@@ -83,7 +83,7 @@ def test_a_late_version_field_leaves_older_configs_and_fingerprints_as_they_were
             release_notes=a.release_notes, render_merge_faces=0,
         )
         assert same == a
-        for name in ("mine_stop_after", "mine_min_rate"):
+        for name in ("mine_stop_after", "mine_min_rate", "mine_cheap_slack"):
             assert name not in a.to_dict() and name not in b.to_dict()
 
 
@@ -111,3 +111,25 @@ def test_the_mining_stop_of_1_3_0_and_2_3_0_changes_only_the_test_mining():
             mine_candidates_per_subtle=a.mine_candidates_per_subtle,
         )
         assert same == a
+
+
+def test_1_4_0_changes_only_the_miners_slack_and_the_test_mining_budget():
+    """1.4.0: 1.3.0 with a narrower cheap-outline slack and fewer test states tried per
+    negative wanted; the quota, the stop rule, train and validation budgets are kept."""
+    import dataclasses
+
+    from builder import difficulty, versions
+
+    a, b = versions.VERSIONS["1.3.0"], versions.VERSIONS["1.4.0"]
+    assert "mine_cheap_slack" not in a.to_dict()
+    assert a.mine_cheap_slack == difficulty.CHEAP_SLACK > b.to_dict()["mine_cheap_slack"] > 0
+    assert b.mine_candidates_per_subtle["test"] < a.mine_candidates_per_subtle["test"]
+    assert b.mined_subtle_per_furniture == a.mined_subtle_per_furniture
+    same = dataclasses.replace(
+        b, version=a.version, release_date=a.release_date, release_notes=a.release_notes,
+        mine_cheap_slack=a.mine_cheap_slack,
+        mine_candidates_per_subtle=a.mine_candidates_per_subtle,
+    )
+    assert same == a
+    # version 2 keeps 2.3.0's mining
+    assert "mine_cheap_slack" not in versions.resolve(2).to_dict()
