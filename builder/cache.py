@@ -12,6 +12,7 @@ import numpy as np
 
 
 def _nbytes(value) -> int:
+    # a tuple of arrays, or anything with an ``nbytes`` (an array, a render scene)
     return sum(v.nbytes for v in value) if isinstance(value, tuple) else value.nbytes
 
 

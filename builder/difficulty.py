@@ -263,11 +263,13 @@ class StateDrawer:
     a state then costs an Embree scene build and its views.
     """
 
-    def __init__(self, furniture, size: int = camera.SIZE, merge_faces: int = 0):
+    def __init__(self, furniture, size: int = camera.SIZE, merge_faces: int = 0,
+                 world_parts: bool = False):
 
         self.f = furniture
         self.size = int(size)
         self.merge_faces = int(merge_faces)
+        self.world_parts = bool(world_parts)
         self._render = render
         self._prepared = render.LineRenderer.prepare(
             [(p.vertices, p.faces) for p in furniture.parts], furniture.id
@@ -290,7 +292,8 @@ class StateDrawer:
     def renderer(self, poses: dict):
         """A :class:`~builder.render.LineRenderer` of the state (part index -> pose)."""
         return self._render.LineRenderer.posed(
-            self._prepared, self._transforms(poses), self.f.id, merge_faces=self.merge_faces
+            self._prepared, self._transforms(poses), self.f.id, merge_faces=self.merge_faces,
+            world_parts=self.world_parts,
         )
 
     def cheap_outline(self, poses: dict, azimuth: float, res: int = CHEAP_RES) -> np.ndarray:

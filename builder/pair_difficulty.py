@@ -43,7 +43,9 @@ class UnitTiers:
         self.cfg, self.spec, self.f, self.e = cfg, spec, furniture, enumeration
         self.views, self.images = views, images
         self.azimuths = [float(v["azimuth"]) for v in views]
-        self.drawer = difficulty.StateDrawer(furniture, cfg.view_size, cfg.render_merge_faces)
+        self.drawer = difficulty.StateDrawer(
+            furniture, cfg.view_size, cfg.render_merge_faces, cfg.render_world_parts
+        )
         self._ref: dict[int, difficulty.Drawing] = {}
         # the pairs' own negatives, drawn as make_pairs draws them
         pools = {

@@ -259,6 +259,33 @@ def _compose_static(pieces: list) -> dict:
 
 #: Bytes of posed parts (vertices and normals) kept per :class:`_Prepared`.
 POSED_BYTES = 128 << 20
+#: Bytes of world-frame part scenes kept per :class:`_Prepared` (``world_parts``), at an
+#: estimated :data:`SCENE_BYTES_PER_FACE` each triangle (vertices, indices and BVH).
+WORLD_SCENES_BYTES = 96 << 20
+SCENE_BYTES_PER_FACE = 160
+
+
+class _WorldScene:
+    """An Embree scene of one posed part, with its estimated size for :class:`LRUCache`."""
+
+    __slots__ = ("scene", "nbytes")
+
+    def __init__(self, scene, n_faces: int):
+        self.scene, self.nbytes = scene, n_faces * SCENE_BYTES_PER_FACE
+
+
+class _UnionScene:
+    """Occlusion by several Embree scenes in one frame (``run`` as Embree's): a ray is
+    occluded when any of them occludes it."""
+
+    def __init__(self, scenes: list):
+        self.scenes = scenes
+
+    def run(self, origins, dirs, dists, query):
+        occluded = np.zeros(len(origins), dtype=bool)
+        for scene in self.scenes:
+            occluded |= np.asarray(scene.run(origins, dirs, dists=dists, query=query)) >= 0
+        return np.where(occluded, 0, -1)
 
 
 class _Prepared(list):
@@ -270,6 +297,7 @@ class _Prepared(list):
         super().__init__(items)
         self.static: dict[tuple, dict] = {}
         self.posed = LRUCache(POSED_BYTES)
+        self.world = LRUCache(WORLD_SCENES_BYTES)
         self._pieces: dict[int, dict] = {}
 
     def static_for(self, key: tuple) -> dict:
@@ -289,6 +317,18 @@ class _Prepared(list):
         :meth:`LineRenderer.posed`, done once per part and pose: memoized by the exact bytes
         of ``t``, so a cached entry is the same floats)."""
         return self._posed(i, t)[:2]
+
+    def world_scene(self, i: int, t: np.ndarray):
+        """An Embree scene of prepared part ``i`` moved by ``t``, in the world frame (the
+        triangles of :meth:`part`), built once per part and pose while cached."""
+        key = (i, t.tobytes())
+        hit = self.world.get(key)
+        if hit is None:
+            v, _ = self.part(i, t)
+            faces = self[i][1]
+            hit = _WorldScene(LineRenderer._embree(v[faces]), len(faces))
+            self.world.put(key, hit)
+        return hit.scene
 
     def part_box(self, i: int, t: np.ndarray) -> tuple:
         """``(lo, hi)``, ``(3,) float64`` each: the box of :meth:`part`'s vertices."""
@@ -397,7 +437,7 @@ class LineRenderer:
     @classmethod
     def posed(
         cls, prepared: Sequence, transforms: Mapping[int, np.ndarray], name: str = "scene",
-        merge_faces: int = 0, **style,
+        merge_faces: int = 0, world_parts: bool = False, **style,
     ) -> LineRenderer:
         """The scene of prepared parts moved by ``transforms`` (part index -> (4, 4) float64).
 
@@ -410,6 +450,13 @@ class LineRenderer:
         a larger one, or any with 0, queries each part's scene in its own frame (built
         once per part, shared by every state). The two agree up to float32 rounding of
         grazing rays, so a dataset version fixes the value.
+
+        ``world_parts`` (with memoized ``prepared``): a scene of at most ``merge_faces``
+        triangles is queried as one Embree scene per part in the world frame instead,
+        each built once per part and pose (:meth:`_Prepared.world_scene`): states share
+        most parts at the same poses, and building a scene costs more than the extra
+        queries. The same triangles in other scenes: again equal up to float32 rounding
+        of grazing rays, so a version fixes it too.
         """
         self = cls.__new__(cls)
         try:
@@ -436,8 +483,11 @@ class LineRenderer:
             # vertices' own min and max
             boxes = [prepared.part_box(i, t) for i, _, t in placed]
             box = (np.min([b[0] for b in boxes], axis=0), np.max([b[1] for b in boxes], axis=0))
-        self._setup(parts, scene=merged, static=st, box=box)
-        if self.n_faces and not merged:
+        union = merged and world_parts and memo
+        self._setup(parts, scene=merged and not union, static=st, box=box)
+        if self.n_faces and union:
+            self._scene = _UnionScene([prepared.world_scene(i, t) for i, _, t in placed])
+        elif self.n_faces and not merged:
             # one Embree scene per part in its own frame, built once per part and shared by
             # every state: a ray is occluded when any placed part occludes it. Building a
             # scene costs ~1.7 us per triangle, more than the extra queries.

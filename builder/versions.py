@@ -72,6 +72,10 @@ class VersionConfig:
     #: per part (0, up to 1.1.0 and 2.1.0: always per part). The two agree up to float32
     #: rounding of grazing rays, so a version fixes it (builder.render.LineRenderer.posed).
     render_merge_faces: int = 0
+    #: those states' drawings query one cached Embree scene per posed part in the world
+    #: frame instead of building the state's scene (False up to 1.3.0 and 2.3.0; see
+    #: ``world_parts`` of :meth:`builder.render.LineRenderer.posed`)
+    render_world_parts: bool = False
     notes: tuple[str, ...] = ()
     profile: str = ""
     #: set on versions whose layout a later one replaced: they no longer build
@@ -106,6 +110,7 @@ class VersionConfig:
 #: :class:`VersionConfig` fields added after 2.1.0, recorded only when not at their default.
 LATE_VERSION_FIELDS = (
     "render_merge_faces", "mine_stop_after", "mine_min_rate", "mine_cheap_slack",
+    "render_world_parts",
 )
 
 
@@ -395,6 +400,7 @@ def _cheaper_mining(prev: VersionConfig, version: str, slack: float,
             thr=t.subtle_outline_iou, f1=t.subtle_line_f1),
         mine_cheap_slack=slack,
         mine_candidates_per_subtle={**prev.mine_candidates_per_subtle, "test": test_tries},
+        render_world_parts=True,
     )
 
 

@@ -316,3 +316,43 @@ def test_the_cheap_slack_decides_which_views_get_a_full_drawing(bookcase):
     found, tried = _mine(bookcase, shelf, cheap_slack=-0.2)
     assert found == [] and tried == 3
     assert len(_mine(bookcase, shelf, cheap_slack=0.5)[0]) == len(_mine(bookcase, shelf)[0])
+
+
+def test_world_frame_part_scenes_draw_what_one_merged_scene_draws(bookcase):
+    # world_parts: a low-poly state is queried as one cached scene per posed part (in the
+    # world frame) instead of one scene of its triangles: the same drawings, the same
+    # answers to any ray, and a part at a pose already seen reuses its scene
+    from builder import render
+
+    f, drawer = bookcase
+    prepared = render.LineRenderer.prepare([(p.vertices, p.faces) for p in f.parts], f.id)
+    rng = np.random.default_rng(11)
+    states = list(_states(f)) + [_moved(f, rng) for _ in range(3)]
+    for poses in states:
+        t = drawer._transforms(poses)
+        merged = render.LineRenderer.posed(drawer._prepared, t, f.id, merge_faces=10**9)
+        world = render.LineRenderer.posed(prepared, t, f.id, merge_faces=10**9, world_parts=True)
+        assert isinstance(world._scene, render._UnionScene)
+        assert len(world._scene.scenes) == len(poses)
+        for az in (0.0, 35.0, 200.0):
+            cam = drawer.camera(az, 256)
+            assert np.array_equal(world.render(cam), merged.render(cam))
+        eye = np.array([0.4, -2.5, 1.2])
+        targets = merged.vertices[rng.integers(len(merged.vertices), size=300)]
+        d = targets + rng.normal(0, 0.05, targets.shape) - eye
+        dist = np.linalg.norm(d, axis=1)
+        d /= dist[:, None]
+        o32 = np.ascontiguousarray(np.broadcast_to(eye, d.shape), dtype=np.float32)
+        d32, t32 = d.astype(np.float32), dist.astype(np.float32)
+        a = np.asarray(world._scene.run(o32, d32, dists=t32, query="OCCLUDED")) >= 0
+        b = np.asarray(merged._scene.run(o32, d32, dists=t32, query="OCCLUDED")) >= 0
+        assert (a == b).mean() > 0.98 and 0 < a.sum() < len(a)  # grazing rays aside
+    complete = drawer._transforms({p.index: p.target for p in f.parts})
+    again = render.LineRenderer.posed(prepared, complete, f.id, merge_faces=10**9,
+                                      world_parts=True)
+    first = render.LineRenderer.posed(prepared, complete, f.id, merge_faces=10**9,
+                                      world_parts=True)
+    assert all(x is y for x, y in zip(again._scene.scenes, first._scene.scenes, strict=True))
+    # more triangles than merge_faces: the per-part scenes in the parts' frames, as before
+    big = render.LineRenderer.posed(prepared, complete, f.id, merge_faces=0, world_parts=True)
+    assert isinstance(big._scene, render._PartsScene)

@@ -113,23 +113,26 @@ def test_the_mining_stop_of_1_3_0_and_2_3_0_changes_only_the_test_mining():
         assert same == a
 
 
-def test_1_4_0_changes_only_the_miners_slack_and_the_test_mining_budget():
-    """1.4.0: 1.3.0 with a narrower cheap-outline slack and fewer test states tried per
-    negative wanted; the quota, the stop rule, train and validation budgets are kept."""
+def test_1_4_0_changes_only_the_miners_slack_the_test_mining_budget_and_the_part_scenes():
+    """1.4.0: 1.3.0 with a narrower cheap-outline slack, fewer test states tried per
+    negative wanted, and low-poly states drawn from cached world-frame part scenes; the
+    quota, the stop rule, train and validation budgets are kept."""
     import dataclasses
 
     from builder import difficulty, versions
 
     a, b = versions.VERSIONS["1.3.0"], versions.VERSIONS["1.4.0"]
-    assert "mine_cheap_slack" not in a.to_dict()
+    assert "mine_cheap_slack" not in a.to_dict() and "render_world_parts" not in a.to_dict()
+    assert b.to_dict()["render_world_parts"] is True and a.render_world_parts is False
     assert a.mine_cheap_slack == difficulty.CHEAP_SLACK > b.to_dict()["mine_cheap_slack"] > 0
     assert b.mine_candidates_per_subtle["test"] < a.mine_candidates_per_subtle["test"]
     assert b.mined_subtle_per_furniture == a.mined_subtle_per_furniture
     same = dataclasses.replace(
         b, version=a.version, release_date=a.release_date, release_notes=a.release_notes,
         mine_cheap_slack=a.mine_cheap_slack,
-        mine_candidates_per_subtle=a.mine_candidates_per_subtle,
+        mine_candidates_per_subtle=a.mine_candidates_per_subtle, render_world_parts=False,
     )
     assert same == a
     # version 2 keeps 2.3.0's mining
     assert "mine_cheap_slack" not in versions.resolve(2).to_dict()
+    assert "render_world_parts" not in versions.resolve(2).to_dict()
