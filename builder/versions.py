@@ -379,9 +379,13 @@ _RELEASE_4 = (
     "of the 115 subtle negatives), and test mining tries at most {tries} states per "
     "negative wanted (was {was_tries}: at most {cap} states, was {was_cap}; "
     "chair_balser_0115 and table_benno_0141 spent all {was_cap} to find about 50 each). "
-    "Tiers unchanged (subtle: outline_iou >= {thr}, line_f1 <= {f1}). States, views, point "
-    "clouds, USD and MCAP of {prev}'s capped states and its regular pairs are unchanged; "
-    "the mined pairs, and the mined states beyond the cap, are mined anew: MINOR version."
+    "Faster drawings: a posed state of at most {merge:,} triangles is queried as one Embree "
+    "scene per posed part in the world frame, each built once per part and pose, instead "
+    "of one scene of the state's triangles (the same triangles; every regular pair keeps "
+    "{prev}'s outline_iou and line_f1). Tiers unchanged (subtle: outline_iou >= {thr}, "
+    "line_f1 <= {f1}). States, views, point clouds, USD and MCAP of {prev}'s capped states "
+    "and its regular pairs are unchanged; the mined pairs, and the mined states beyond the "
+    "cap, are mined anew: MINOR version."
 )
 
 
@@ -397,7 +401,7 @@ def _cheaper_mining(prev: VersionConfig, version: str, slack: float,
             cheap=round(t.subtle_outline_iou - slack, 6), slack=slack,
             was_slack=prev.mine_cheap_slack, prev=prev.version, tries=test_tries,
             was_tries=was_tries, cap=f"{quota * test_tries:,}", was_cap=f"{quota * was_tries:,}",
-            thr=t.subtle_outline_iou, f1=t.subtle_line_f1),
+            thr=t.subtle_outline_iou, f1=t.subtle_line_f1, merge=prev.render_merge_faces),
         mine_cheap_slack=slack,
         mine_candidates_per_subtle={**prev.mine_candidates_per_subtle, "test": test_tries},
         render_world_parts=True,
