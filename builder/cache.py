@@ -1,7 +1,9 @@
-"""A byte-bounded least-recently-used cache of numpy arrays (or tuples of them).
+"""A byte-bounded least-recently-used cache of numpy arrays (or tuples of them, or
+any value with an ``nbytes``).
 
-Shared by the dataset reader (clouds, drawings), the line renderer (posed parts), the
-miner's cheap outline (projected hulls) and the silhouette baseline (masks).
+Shared by the dataset reader (clouds, drawings), the line renderer (posed parts and
+their world-frame Embree scenes), the miner's cheap outline (projected hulls) and the
+silhouette baseline (masks).
 """
 
 from __future__ import annotations
@@ -17,7 +19,8 @@ def _nbytes(value) -> int:
 
 
 class LRUCache:
-    """A byte-bounded least-recently-used cache of numpy arrays or tuples of arrays.
+    """A byte-bounded least-recently-used cache of numpy arrays, tuples of arrays, or
+    values with an ``nbytes`` (their size in bytes).
 
     Parameters
     ----------

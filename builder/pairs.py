@@ -160,7 +160,7 @@ def make_pairs(cfg: VersionConfig, records: list[dict], root: Path | None = None
     if drawings is not None:
         drawings.prefetch(
             path
-            for _, r, _, negatives in drawn
+            for _, _, _, negatives in drawn
             for kind, rec, _, v in negatives
             if kind == "other_furniture"
             for path in _other_paths(rec, view_at, v)
@@ -254,12 +254,10 @@ def _other_difficulty(
     """``[outline_iou, line_f1, chamfer]`` of another furniture's complete state at
     ``view``'s azimuth (its own view there), or ``None`` if it has no view there."""
 
-    if drawings is None:
+    paths = () if drawings is None else _other_paths(other, view_at, view)
+    if not paths:
         return None
-    ov = view_at[other["furniture_id"]].get(view["azimuth"])
-    if ov is None:
-        return None
-    o, lf = difficulty.compare_packed(drawings.get(ov["path"]), drawings.get(view["path"]))
+    o, lf = difficulty.compare_packed(*(drawings.get(path) for path in paths))
     return [o, lf, drawings.chamfer(other, drawn, ref_cloud)]
 
 

@@ -274,6 +274,16 @@ class _WorldScene:
         self.scene, self.nbytes = scene, n_faces * SCENE_BYTES_PER_FACE
 
 
+def _any_occludes(queries, n: int, dists, query) -> np.ndarray:
+    """``run``'s answer of several Embree scenes together: ``0`` where any of them hits
+    the ray, ``-1`` elsewhere. ``queries``: ``(scene, origins, dirs)`` per scene, ``n``
+    rays each."""
+    occluded = np.zeros(n, dtype=bool)
+    for scene, origins, dirs in queries:
+        occluded |= np.asarray(scene.run(origins, dirs, dists=dists, query=query)) >= 0
+    return np.where(occluded, 0, -1)
+
+
 class _UnionScene:
     """Occlusion by several Embree scenes in one frame (``run`` as Embree's): a ray is
     occluded when any of them occludes it."""
@@ -282,10 +292,8 @@ class _UnionScene:
         self.scenes = scenes
 
     def run(self, origins, dirs, dists, query):
-        occluded = np.zeros(len(origins), dtype=bool)
-        for scene in self.scenes:
-            occluded |= np.asarray(scene.run(origins, dirs, dists=dists, query=query)) >= 0
-        return np.where(occluded, 0, -1)
+        return _any_occludes(((s, origins, dirs) for s in self.scenes), len(origins), dists,
+                             query)
 
 
 class _Prepared(list):
@@ -372,10 +380,7 @@ class _PartsScene:
         t_all = np.ascontiguousarray(dists, dtype=np.float32)
         # every part sees every ray: a ray another part occludes costs Embree less than
         # taking it out of the arrays would
-        occluded = np.zeros(n, dtype=bool)
-        for j, scene in enumerate(self.scenes):
-            occluded |= np.asarray(scene.run(lo_all[j], ld_all[j], dists=t_all, query=query)) >= 0
-        return np.where(occluded, 0, -1)
+        return _any_occludes(zip(self.scenes, lo_all, ld_all, strict=True), n, t_all, query)
 
 
 class LineRenderer:
