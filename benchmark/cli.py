@@ -267,6 +267,8 @@ def _evaluate_assembly(args, tasks, policies, seeds, budget, device, results_dir
     furniture = [s.strip() for s in args.furniture.split(",") if s.strip()] if args.furniture \
         else None
     reward_kwargs = {"learned2d": {"model": args.reward_model}}
+    if args.reward_draws != 1:
+        reward_kwargs["learned2d"]["draws"] = args.reward_draws
     if args.reward_checkpoint:
         reward_kwargs["learned2d"]["checkpoint"] = args.reward_checkpoint
     reward_options = _parse_options(args.reward_option or [])
@@ -416,13 +418,16 @@ def _cmd_bench_env(args) -> int:
     what = args.reward
     if args.reward == "learned2d":
         reward_kwargs = {"model": args.reward_model}
+        if args.reward_draws != 1:
+            reward_kwargs["draws"] = args.reward_draws
         if args.reward_checkpoint:
             reward_kwargs["checkpoint"] = args.reward_checkpoint
         if args.reward_option:
             reward_kwargs["options"] = _parse_options(args.reward_option)
-        what = f"learned2d ({args.reward_model})"
-    elif args.reward_checkpoint or args.reward_option:
-        raise ConfigError("--reward-checkpoint/--reward-option apply to --reward learned2d")
+        what = f"learned2d ({args.reward_model}, {args.reward_draws} draw(s))"
+    elif args.reward_checkpoint or args.reward_option or args.reward_draws != 1:
+        raise ConfigError("--reward-checkpoint/--reward-option/--reward-draws apply to "
+                          "--reward learned2d")
     with console.status("stepping") as status:
         figures = bench_env(furniture, episodes=args.episodes, policy=args.policy,
                             reward=args.reward, n_points=args.n_points,
@@ -508,6 +513,8 @@ def parser() -> argparse.ArgumentParser:
                         "--data)")
     g.add_argument("--reward-option", action="append", default=[], metavar="NAME=VALUE",
                    help="an option of the --reward-model (repeatable; also used to train it)")
+    g.add_argument("--reward-draws", type=cliargs.int_range(1, 64), default=1, metavar="K",
+                   help="learned2d: clouds scored per state, logits averaged (default 1)")
     g.add_argument("--record", metavar="DIR", default=None,
                    help="write each furniture's first episode as MCAP under DIR")
     p.add_argument("--option", action="append", metavar="NAME=VALUE",
@@ -557,6 +564,8 @@ def parser() -> argparse.ArgumentParser:
                    help="trained weights of a --reward-model that trains")
     p.add_argument("--reward-option", action="append", default=[], metavar="NAME=VALUE",
                    help="an option of the --reward-model (repeatable)")
+    p.add_argument("--reward-draws", type=cliargs.int_range(1, 64), default=1, metavar="K",
+                   help="learned2d: clouds scored per state, logits averaged (default 1)")
     p.add_argument("--n-points", type=cliargs.int_range(16, 1 << 20), default=2048,
                    help="observed cloud size (16 to 1048576)")
     p.add_argument("--assets", metavar="DIR", default=None)

@@ -20,6 +20,13 @@ Extra states get clouds as the builder samples them (``sample_state`` with
 ``rng_for(version seed, state id, "points")``), drawings are the dataset's. A task
 over the furniture's states (``conformity-ivar``) divides this pool like the
 dataset's (:func:`benchmark.tasks.own_state_division`).
+
+A model trained here is used as a reward that samples its *own* cloud of each state
+(:class:`benchmark.rewards.Learned2D`), and the pool has few correct states (version 1:
+15), each stored as one cloud. :meth:`OwnStatesData.resampled_clouds` draws fresh
+clouds of every state the environment can pose (draw ``k`` from
+``rng_for(version seed, state id, "points", "draw", k)``), so a model can learn the
+state rather than one sample of it.
 """
 
 from __future__ import annotations
@@ -113,8 +120,10 @@ class OwnStatesData(BenchmarkData):
         self.episodes = int(episodes)
         self._f = load(furniture_id, assets)
         known = set(mine["state_id"])
-        self._extra = {s.id: s for s in reachable_states(self._f, episodes=episodes)
-                       if s.id not in known}
+        reached = reachable_states(self._f, episodes=episodes)
+        # every state the environment can pose (dataset ids included): resampled clouds
+        self._posed = {s.id: s for s in reached}
+        self._extra = {s.id: s for s in reached if s.id not in known}
         self._split = mine["split"].iloc[0]
         self._cls = mine["class"].iloc[0]
         self._seed = int(self.info.get("config", {}).get("seed", 0))
@@ -143,7 +152,8 @@ class OwnStatesData(BenchmarkData):
     def describe(self) -> dict:
         return {**super().describe(), "states_extended": {
             "furniture_id": self.furniture_id, "added": self.n_extra,
-            "source": "benchmark.own_states.reachable_states", "episodes": self.episodes}}
+            "source": "benchmark.own_states.reachable_states", "episodes": self.episodes,
+            "resampled": self.n_posed}}
 
     def _cloud(self, state_id: str) -> tuple[np.ndarray, np.ndarray]:
         got = self._extra_clouds.get(state_id)
@@ -153,6 +163,37 @@ class OwnStatesData(BenchmarkData):
             got = (np.asarray(got[0], np.float32), np.asarray(got[1], np.float32))
             self._extra_clouds[state_id] = got
         return got
+
+    def resampled_clouds(self, state_ids, draw: int) -> tuple[np.ndarray, np.ndarray]:
+        """Fresh clouds of the states: draw ``draw`` (>= 1) of each posable state.
+
+        A state the environment did not reach (a dataset state with two misplaced parts
+        that no rollout met) keeps its stored cloud; every correct state and every
+        successor of one is posable.
+
+        Returns
+        -------
+        points : (len(state_ids), n, 3) float32
+        normals : (len(state_ids), n, 3) float32
+        """
+        if int(draw) < 1:
+            raise ValueError(f"draw must be >= 1 (0 is the stored cloud), got {draw}")
+        ids = list(state_ids)
+        pts, nrm = self.clouds(ids, normals=True, cache=False)
+        pts, nrm = np.array(pts, np.float32), np.array(nrm, np.float32)  # never the cache's
+        for i, sid in enumerate(ids):
+            s = self._posed.get(sid)
+            if s is None:
+                continue
+            p, q = sample_state(self._f, s, pts.shape[1], rng=rng_for(
+                self._seed, sid, "points", "draw", int(draw)))
+            pts[i], nrm[i] = p, q
+        return pts, nrm
+
+    @property
+    def n_posed(self) -> int:
+        """States :meth:`resampled_clouds` draws afresh."""
+        return len(self._posed)
 
     def clouds(self, state_ids, *, normals: bool = False, cache: bool = True):
         ids = list(state_ids)

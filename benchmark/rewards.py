@@ -44,6 +44,11 @@ evaluate candidate actions without side effects (:meth:`AssembleEnv.peek`).
     set of one drawing and the clouds). Any registered conformity baseline works
     (``model="silhouette"`` is training-free); one that trains needs ``checkpoint``
     (e.g. ``assemblerl2d`` with the ``model.pt`` an ``evaluate`` run saved).
+    ``draws = k > 1`` scores ``k`` clouds of each state (draw ``j >= 1`` from
+    ``rng_for("learned2d", furniture, state key, j)``) and averages their logits: a
+    reward ranks the successors of one state, which on Ivar can differ by less than
+    two 2048-point draws of the same state do (docs/benchmark.md, Assembly), so a
+    model's verdict on one draw is partly the draw's. It costs ``k`` scorings a state.
 """
 
 from __future__ import annotations
@@ -326,6 +331,9 @@ class Learned2D(RewardProvider):
     device : str
     options : dict of str, optional
         Further options of the baseline (e.g. viewmatch's ``azimuth_step``).
+    draws : int
+        Clouds scored per state; the potential is the sigmoid of their mean logit
+        (scores clipped to ``[1e-9, 1 - 1e-9]``). 1: the score of one cloud, as is.
     """
 
     name = "learned2d"
@@ -343,11 +351,15 @@ class Learned2D(RewardProvider):
         seed: int = 0,
         device: str = "cpu",
         options: dict | None = None,
+        draws: int = 1,
     ):
         super().__init__(furniture, goal=goal, bonus=bonus)
 
         if goal is None:
             raise ConfigError("learned2d needs the goal drawing")
+        if isinstance(draws, bool) or not isinstance(draws, (int, np.integer)) or draws < 1:
+            raise ConfigError(f"learned2d: draws must be an integer >= 1, got {draws!r}")
+        self.draws = int(draws)
         cls = get_baseline(model)
         if not (isinstance(cls, type) and issubclass(cls, Baseline)):
             raise ConfigError(f"learned2d: {model!r} is not a conformity baseline")
@@ -395,19 +407,29 @@ class Learned2D(RewardProvider):
 
         f = self.furniture
         ids = [s.id for s in states]
-        for s in states:
-            pts, nrm = sample_state(f, s, self.n_points, geometry.rng_for("learned2d", f.id, s.key))
-            self.data.put(s.id, pts, nrm)
-        pairs = self._pairs(ids)
-        scores = np.asarray(self.model.predict(pairs), dtype=np.float64).reshape(-1)
-        self.data.drop(ids)
-        if scores.shape != (len(ids),) or not np.isfinite(scores).all():
-            raise ConfigError(f"learned2d: {self.model_name!r} returned bad scores {scores!r}")
-        return [(float(v), {"score": float(v)}) for v in scores]
+        logits = np.zeros(len(ids))
+        for j in range(self.draws):
+            for s in states:
+                key = ("learned2d", f.id, s.key) + ((j,) if j else ())
+                pts, nrm = sample_state(f, s, self.n_points, geometry.rng_for(*key))
+                self.data.put(s.id, pts, nrm)
+            pairs = self._pairs(ids)
+            scores = np.asarray(self.model.predict(pairs), dtype=np.float64).reshape(-1)
+            self.data.drop(ids)
+            if scores.shape != (len(ids),) or not np.isfinite(scores).all():
+                raise ConfigError(f"learned2d: {self.model_name!r} returned bad scores "
+                                  f"{scores!r}")
+            if self.draws == 1:
+                return [(float(v), {"score": float(v)}) for v in scores]
+            p = np.clip(scores, 1e-9, 1 - 1e-9)
+            logits += np.log(p) - np.log1p(-p)
+        scores = 1.0 / (1.0 + np.exp(-logits / self.draws))
+        return [(float(v), {"score": float(v), "draws": self.draws}) for v in scores]
 
     def config(self) -> dict:
         return {**super().config(), "model": self.model_name, "checkpoint": self.checkpoint,
-                "split": self.split, "n_points": self.n_points, "options": self.options}
+                "split": self.split, "n_points": self.n_points, "options": self.options,
+                "draws": self.draws}
 
 
 #: Reward name -> provider class.

@@ -52,6 +52,11 @@ class Settings:
         Validation pairs scored after each epoch (a fixed stratified sample).
     val_azimuth_step : int
         Azimuth step of that validation scoring (a cheaper, coarser search; curves only).
+    resample_clouds : bool
+        Where the data can draw fresh clouds of its states (``resampled_clouds``, e.g.
+        :class:`benchmark.own_states.OwnStatesData`), epoch ``e > 1`` trains on draw
+        ``e - 1``: a reward model meets its own sample of every state, so it must not
+        learn one sample of a few correct states. Other data: the stored clouds.
     """
 
     res: int = 64
@@ -66,6 +71,7 @@ class Settings:
     val_pairs: int = 400
     val_azimuth_step: int = 6
     threads: int = 2
+    resample_clouds: bool = True
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -114,6 +120,9 @@ class ViewMatch(Baseline):
         "azimuth_step": "score every k-th azimuth of the split (default: the budget's, 1 = all)",
         "coarse_step": "coarse-to-fine search: every k-th scoring azimuth, then those within "
                        "k-1 degrees-steps of each pair's best (default 1: exhaustive)",
+        "epochs": "training epochs (default: the budget's)",
+        "pairs_per_epoch": "training pairs per epoch (default: the budget's settings; "
+                           "at most the split's pairs)",
     }
 
     def __init__(self, *, seed=0, budget=None, device="cpu", options=None):
@@ -124,11 +133,16 @@ class ViewMatch(Baseline):
         self.report: dict | None = None
         self.trained_on: dict | None = None
         self.checkpoint_meta: dict | None = None
-        for opt in ("azimuth_step", "coarse_step"):
+        for opt in ("azimuth_step", "coarse_step", "epochs", "pairs_per_epoch"):
             step = self.opts.get(opt)
             if step is not None and (not step.isdigit() or int(step) < 1):
                 raise ConfigError(f"{self.name}: {opt}={step!r}: expected an integer >= 1")
         self._splatter = None
+
+    @property
+    def epochs(self) -> int:
+        """Training epochs: the ``epochs`` option, else the budget's."""
+        return int(self.opts.get("epochs") or self.budget.epochs)
 
     # ------------------------------------------------------------------ pieces
     def _new_net(self, settings: Settings):
@@ -188,6 +202,7 @@ class ViewMatch(Baseline):
         pts, nrm = data.clouds(state_ids, normals=True, cache=False)
         pts, nrm = torch.from_numpy(np.asarray(pts, np.float32)), torch.from_numpy(
             np.asarray(nrm, np.float32))
+        redraw = getattr(data, "resampled_clouds", None) if s.resample_clouds else None
         drawings = torch.from_numpy(self._drawings(data, view_ids))
         az_of = dict(zip(data.views["view_id"], data.views["azimuth"].astype(np.int64),
                          strict=True))
@@ -199,8 +214,8 @@ class ViewMatch(Baseline):
 
         n = len(pairs)
         k = min(s.train_azimuths, len(split_az))
-        per_epoch = min(s.pairs_per_epoch or n, n)
-        epochs = self.budget.epochs
+        per_epoch = min(int(self.opts.get("pairs_per_epoch") or s.pairs_per_epoch or n), n)
+        epochs = self.epochs
         order = torch.Generator().manual_seed(stable_seed("viewmatch-order", self.torch_seed))
         az_rng = rng_for("viewmatch-azimuths", self.torch_seed)
         curves = {k_: [] for k_ in ("epoch", "lr_factor", "train_loss", "train_accuracy",
@@ -215,6 +230,9 @@ class ViewMatch(Baseline):
             steps_total = epochs * -(-per_epoch // s.batch_size)
             step = 0
             for epoch in range(1, epochs + 1):
+                if redraw is not None and epoch > 1:
+                    p_, q_ = redraw(state_ids, epoch - 1)
+                    pts, nrm = torch.from_numpy(p_), torch.from_numpy(q_)
                 net.train()
                 perm = torch.randperm(n, generator=order)[:per_epoch]
                 loss_sum, right, t_train = 0.0, 0, 0.0
@@ -273,6 +291,8 @@ class ViewMatch(Baseline):
                            "dataset": data.describe()}
         self.report = {
             "curves": {"viewmatch": curves},
+            "clouds": "a fresh draw per epoch after the first" if redraw is not None
+                      else "the stored cloud of each state",
             "throughput": {"train_pairs": n_pairs, "train_seconds": round(seconds, 3),
                            "pairs_per_s": round(n_pairs / seconds, 3) if seconds else None},
             "load_s": round(load_s, 3),
@@ -407,7 +427,8 @@ class ViewMatch(Baseline):
             "loss": "binary cross-entropy on the pooled logit",
             "optimizer": "AdamW", "lr": s.lr, "weight_decay": s.weight_decay,
             "schedule": "lr decays linearly to 0 over all steps",
-            "epochs": self.budget.epochs,
+            "epochs": self.epochs,
+            "pairs_per_epoch": self.opts.get("pairs_per_epoch") or s.pairs_per_epoch,
             "coarse_step": int(self.opts.get("coarse_step") or 1),
             "azimuths": {"train": f"the drawing's own + {s.train_azimuths - 1} random of the split",
                          "score": f"every {int(self.opts.get('azimuth_step') or s.azimuth_step)}"

@@ -1,5 +1,6 @@
 import json
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -99,10 +100,51 @@ def test_net_shapes_and_pooling():
 def test_registered_and_options():
     cls = get_baseline("viewmatch")
     assert cls is ViewMatch and cls.trains
-    assert set(cls.options) == {"checkpoint", "azimuth_step", "coarse_step"}
+    assert set(cls.options) == {"checkpoint", "azimuth_step", "coarse_step", "epochs",
+                                "pairs_per_epoch"}
     assert set(SETTINGS) == {"smoke", "cpu", "full"}
-    with pytest.raises(ConfigError, match="azimuth_step"):
-        ViewMatch(options={"azimuth_step": "0"})
+    for opt in ("azimuth_step", "epochs", "pairs_per_epoch"):
+        with pytest.raises(ConfigError, match=opt):
+            ViewMatch(options={opt: "0"})
+    assert ViewMatch(budget=SMOKE, options={"epochs": "3"}).epochs == 3
+    assert ViewMatch(budget=SMOKE).epochs == SMOKE.epochs
+
+
+class _Redrawing:
+    """Data that can draw fresh clouds (as ``OwnStatesData``): draw ``k`` is the stored
+    cloud shifted by ``k``; every call is noted."""
+
+    def __init__(self, data):
+        self._data, self.calls = data, []
+
+    def __getattr__(self, name):
+        return getattr(self._data, name)
+
+    def resampled_clouds(self, state_ids, draw):
+        self.calls.append((len(state_ids), draw))
+        p, q = self._data.clouds(list(state_ids), normals=True, cache=False)
+        return np.asarray(p, np.float32) + np.float32(draw), np.asarray(q, np.float32)
+
+
+def test_training_redraws_the_clouds_each_epoch_where_the_data_can(synthetic_data):
+    from benchmark.data import PairSet
+
+    train = _small(get_task("conformity").pairs(synthetic_data, "train"))
+    fitted = {}
+    for redraw in (True, False):
+        data = _Redrawing(synthetic_data)
+        pairs = PairSet(data, train.frame, task=train.task, split=train.split)
+        m = ViewMatch(seed=0, budget=SMOKE, options={"azimuth_step": "30", "epochs": "3"})
+        m.settings = replace(m.settings, resample_clouds=redraw)
+        m.fit(pairs)
+        n_states = train.frame["state_id"].nunique()
+        assert data.calls == ([(n_states, 1), (n_states, 2)] if redraw else [])
+        assert m.training_report()["clouds"].startswith("a fresh draw" if redraw else "the stored")
+        assert m.training_report()["curves"]["viewmatch"]["epoch"] == [1, 2, 3]
+        fitted[redraw] = m
+    # the drawn clouds are what it trained on: other weights than on the stored clouds
+    a, b = (fitted[k].net.state_dict() for k in (True, False))
+    assert any(not torch.equal(a[k], b[k]) for k in a)
 
 
 def test_same_seed_same_scores(synthetic_data):

@@ -115,3 +115,44 @@ def test_gymnasium_entry_point_registers_the_env():
     gym.registry.pop(ENV_ID, None)
     register()
     assert ENV_ID in gym.registry and gym.spec(ENV_ID).entry_point.startswith("benchmark.envs")
+
+
+def test_learned2d_draws_average_the_logits_of_several_clouds(table):
+    """``draws=k``: the potential is the sigmoid of the mean logit over k clouds of the
+    state; draw 0 is the one-cloud reward's own sample, so ``draws=1`` is unchanged."""
+    from benchmark.rewards import Learned2D
+    from builder.errors import ConfigError
+    from builder.geometry import rng_for
+    from builder.pointcloud import sample_state
+
+    env = AssembleEnv(table, observe=("graph",))
+    env.reset(seed=0)
+    states = [s for s in env.successors(env.valid_actions()[:6])]
+    class ByCloud:  # a score that moves with the draw: sigmoid of the points' mean x * 50
+        def predict(self, pairs):
+            pts = pairs.data.clouds(list(pairs.frame["state_id"]))[0]
+            return 1 / (1 + np.exp(-50 * pts[:, :, 0].mean(axis=1).astype(np.float64)))
+
+    one = Learned2D(table, goal=env.goal, model="silhouette")
+    three = Learned2D(table, goal=env.goal, model="silhouette", draws=3)
+    one.model = three.model = ByCloud()
+    assert three.config()["draws"] == 3 and one.config()["draws"] == 1
+    got = np.array([v for v, _ in three.scores(states)])
+    # by hand: each draw's silhouette score of its own cloud, through the same predict
+    logits = np.zeros(len(states))
+    clouds = []
+    for j in range(3):
+        for s in states:
+            key = ("learned2d", table.id, s.key) + ((j,) if j else ())
+            one.data.put(s.id, *sample_state(table, s, 2048, rng_for(*key)))
+        clouds.append(one.data.clouds([states[0].id])[0])
+        p = np.clip(one.model.predict(one._pairs([s.id for s in states])), 1e-9, 1 - 1e-9)
+        if j == 0:  # draws=1 is the plain score of draw 0
+            np.testing.assert_array_equal([v for v, _ in one.scores(states)], p)
+        logits += np.log(p) - np.log1p(-p)
+    np.testing.assert_allclose(got, 1 / (1 + np.exp(-logits / 3)), rtol=1e-12)
+    assert not np.array_equal(clouds[0], clouds[1]) and not np.array_equal(clouds[1], clouds[2])
+    assert np.abs(got - [v for v, _ in one.scores(states)]).max() > 1e-4
+    for bad in (0, -1, 1.5, True):
+        with pytest.raises(ConfigError, match="draws"):
+            Learned2D(table, goal=env.goal, model="silhouette", draws=bad)

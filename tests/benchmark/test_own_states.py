@@ -140,3 +140,39 @@ def test_assembly_thesis_trains_its_reward_model(smoke_dataset, tmp_path, capsys
     conf = json.loads((out / "conformity-ivar__viewmatch__seed0.json").read_text())
     assert conf["dataset"]["states_extended"]["added"] > 0
     assert conf["metrics"]["auroc"]["value"] == trained["auroc"]["value"]
+
+
+@pytest.mark.slow
+def test_resampled_clouds_are_fresh_keyed_draws_of_the_posed_states(smoke_dataset):
+    """Draw k of a state the environment poses is its own sample (seeded by state and k),
+    the stored clouds stay as they were, and a state it cannot pose keeps its cloud."""
+    from benchmark.data import ASSETS_MEMO, BenchmarkData
+    from benchmark.own_states import OwnStatesData
+    from builder.geometry import rng_for
+    from builder.pointcloud import sample_state
+
+    data = BenchmarkData(smoke_dataset)
+    data.memo[ASSETS_MEMO] = ikea_assets()
+    own = OwnStatesData(smoke_dataset, "chair_ivar_0668", assets=ikea_assets(), episodes=3)
+    assert own.describe()["states_extended"]["resampled"] == own.n_posed > own.n_extra
+    st = own.states[own.states["furniture_id"] == "chair_ivar_0668"]
+    ids = list(st["state_id"][:40])
+    posed = [i for i in ids if i in own._posed]
+    stored_before = own.clouds(ids, normals=True)[0].copy()
+    p1, n1 = own.resampled_clouds(ids, 1)
+    p1b, _ = own.resampled_clouds(ids, 1)
+    p2, _ = own.resampled_clouds(ids, 2)
+    assert p1.shape == stored_before.shape and p1.dtype == n1.dtype == np.float32
+    np.testing.assert_array_equal(p1, p1b)
+    np.testing.assert_array_equal(own.clouds(ids, normals=True)[0], stored_before)  # untouched
+    for k, sid in enumerate(ids):
+        if sid in own._posed:
+            want = sample_state(own._f, own._posed[sid], p1.shape[1],
+                                rng=rng_for(own._seed, sid, "points", "draw", 1))[0]
+            np.testing.assert_array_equal(p1[k], want)
+            assert not np.array_equal(p1[k], p2[k]) and not np.array_equal(p1[k], stored_before[k])
+        else:
+            np.testing.assert_array_equal(p1[k], stored_before[k])
+    assert posed
+    with pytest.raises(ValueError, match="draw"):
+        own.resampled_clouds(ids, 0)
