@@ -41,6 +41,7 @@ from benchmark.data import BenchmarkData
 from builder.errors import DatasetError
 from builder.geometry import rng_for
 from builder.pointcloud import sample_state
+from builder.schema import N_POINTS
 
 #: Random episodes whose states join the pool.
 ROLLOUTS = 1000
@@ -179,15 +180,18 @@ class OwnStatesData(BenchmarkData):
         if int(draw) < 1:
             raise ValueError(f"draw must be >= 1 (0 is the stored cloud), got {draw}")
         ids = list(state_ids)
-        pts, nrm = self.clouds(ids, normals=True, cache=False)
-        pts, nrm = np.array(pts, np.float32), np.array(nrm, np.float32)  # never the cache's
+        pts = np.empty((len(ids), N_POINTS, 3), np.float32)
+        nrm = np.empty_like(pts)
+        # only the states it cannot pose are read (a reader call per epoch otherwise)
+        stored = [i for i, sid in enumerate(ids) if sid not in self._posed]
+        if stored:
+            pts[stored], nrm[stored] = self.clouds([ids[i] for i in stored], normals=True,
+                                                   cache=False)
         for i, sid in enumerate(ids):
             s = self._posed.get(sid)
-            if s is None:
-                continue
-            p, q = sample_state(self._f, s, pts.shape[1], rng=rng_for(
-                self._seed, sid, "points", "draw", int(draw)))
-            pts[i], nrm[i] = p, q
+            if s is not None:
+                pts[i], nrm[i] = sample_state(self._f, s, N_POINTS, rng=rng_for(
+                    self._seed, sid, "points", "draw", int(draw)))
         return pts, nrm
 
     @property

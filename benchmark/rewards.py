@@ -403,26 +403,27 @@ class Learned2D(RewardProvider):
         })
         return PairSet(self.data, frame, task="assembly", split=self.split)
 
-    def _score(self, states):
-
+    def _score_draw(self, states, j: int) -> np.ndarray:
+        """``(len(states),) float64`` scores of draw ``j`` of the states' clouds (draw 0:
+        ``rng_for("learned2d", furniture, state key)``; ``j >= 1``: that key and ``j``)."""
         f = self.furniture
         ids = [s.id for s in states]
-        logits = np.zeros(len(ids))
-        for j in range(self.draws):
-            for s in states:
-                key = ("learned2d", f.id, s.key) + ((j,) if j else ())
-                pts, nrm = sample_state(f, s, self.n_points, geometry.rng_for(*key))
-                self.data.put(s.id, pts, nrm)
-            pairs = self._pairs(ids)
-            scores = np.asarray(self.model.predict(pairs), dtype=np.float64).reshape(-1)
-            self.data.drop(ids)
-            if scores.shape != (len(ids),) or not np.isfinite(scores).all():
-                raise ConfigError(f"learned2d: {self.model_name!r} returned bad scores "
-                                  f"{scores!r}")
-            if self.draws == 1:
-                return [(float(v), {"score": float(v)}) for v in scores]
-            p = np.clip(scores, 1e-9, 1 - 1e-9)
-            logits += np.log(p) - np.log1p(-p)
+        for s in states:
+            key = ("learned2d", f.id, s.key) + ((j,) if j else ())
+            pts, nrm = sample_state(f, s, self.n_points, geometry.rng_for(*key))
+            self.data.put(s.id, pts, nrm)
+        scores = np.asarray(self.model.predict(self._pairs(ids)), dtype=np.float64).reshape(-1)
+        self.data.drop(ids)
+        if scores.shape != (len(ids),) or not np.isfinite(scores).all():
+            raise ConfigError(f"learned2d: {self.model_name!r} returned bad scores {scores!r}")
+        return scores
+
+    def _score(self, states):
+        scores = [self._score_draw(states, j) for j in range(self.draws)]
+        if self.draws == 1:
+            return [(float(v), {"score": float(v)}) for v in scores[0]]
+        p = np.clip(scores, 1e-9, 1 - 1e-9)
+        logits = sum(np.log(p) - np.log1p(-p))  # over draws, in draw order
         scores = 1.0 / (1.0 + np.exp(-logits / self.draws))
         return [(float(v), {"score": float(v), "draws": self.draws}) for v in scores]
 

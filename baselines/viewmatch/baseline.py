@@ -144,6 +144,13 @@ class ViewMatch(Baseline):
         """Training epochs: the ``epochs`` option, else the budget's."""
         return int(self.opts.get("epochs") or self.budget.epochs)
 
+    @property
+    def pairs_per_epoch(self) -> int | None:
+        """Training pairs per epoch: the ``pairs_per_epoch`` option, else the settings'
+        (``None``: all)."""
+        n = self.opts.get("pairs_per_epoch") or self.settings.pairs_per_epoch
+        return None if n is None else int(n)
+
     # ------------------------------------------------------------------ pieces
     def _new_net(self, settings: Settings):
         # lazy: torch is heavy; only code that builds a model imports it
@@ -214,7 +221,7 @@ class ViewMatch(Baseline):
 
         n = len(pairs)
         k = min(s.train_azimuths, len(split_az))
-        per_epoch = min(int(self.opts.get("pairs_per_epoch") or s.pairs_per_epoch or n), n)
+        per_epoch = min(self.pairs_per_epoch or n, n)
         epochs = self.epochs
         order = torch.Generator().manual_seed(stable_seed("viewmatch-order", self.torch_seed))
         az_rng = rng_for("viewmatch-azimuths", self.torch_seed)
@@ -428,7 +435,7 @@ class ViewMatch(Baseline):
             "optimizer": "AdamW", "lr": s.lr, "weight_decay": s.weight_decay,
             "schedule": "lr decays linearly to 0 over all steps",
             "epochs": self.epochs,
-            "pairs_per_epoch": self.opts.get("pairs_per_epoch") or s.pairs_per_epoch,
+            "pairs_per_epoch": self.pairs_per_epoch,
             "coarse_step": int(self.opts.get("coarse_step") or 1),
             "azimuths": {"train": f"the drawing's own + {s.train_azimuths - 1} random of the split",
                          "score": f"every {int(self.opts.get('azimuth_step') or s.azimuth_step)}"
