@@ -71,7 +71,7 @@ ASSEMBLY = register_task(AssemblyTask(
     "assembly",
     "attach parts from the seed part to the complete furniture (Gymnasium env, action mask); "
     "success, correct connections, episode length on the version-1 test furniture",
-    V1_TEST, "test"))
+    V1_TEST, "test", reward_task="conformity-progress"))
 ASSEMBLY_THESIS = register_task(AssemblyTask(
     "assembly-thesis",
     "the assembly task on chair_ivar_0668 alone, the thesis' RL experiment",

@@ -368,6 +368,7 @@ class Learned2D(RewardProvider):
         self.split = split
         self.n_points = int(n_points)
         self.data = _EnvData(furniture.id, goal, split)
+        self._frames: dict[int, pd.DataFrame] = {}  # pair-frame templates by size
         if checkpoint is not None and not Path(checkpoint).is_file():
             raise ConfigError(f"learned2d: checkpoint {checkpoint}: no such file")
         declared = "checkpoint" in getattr(cls, "options", {})
@@ -395,12 +396,21 @@ class Learned2D(RewardProvider):
         """A pair set of the goal drawing with each state's cloud, in the given order."""
 
         f, n = self.furniture, len(state_ids)
-        frame = pd.DataFrame({
-            "pair_id": [f"{k:06d}" for k in range(n)],  # keeps the states' order
-            "split": self.split, "furniture_id": f.id, "class": f.cls, "view_id": "goal",
-            "state_id": list(state_ids), "state_furniture_id": f.id,
-            "label": np.zeros(n, np.int8), "negative_kind": "incomplete", "hard": False,
-        })
+        # every column but the states' is the same for a given size: building a frame
+        # from scalars costs more than the rest of a one-state reward call but the model
+        base = self._frames.get(n)
+        if base is None:
+            base = pd.DataFrame({
+                "pair_id": [f"{k:06d}" for k in range(n)],  # keeps the states' order
+                "split": self.split, "furniture_id": f.id, "class": f.cls, "view_id": "goal",
+                "state_id": "", "state_furniture_id": f.id,
+                "label": np.zeros(n, np.int8), "negative_kind": "incomplete", "hard": False,
+            })
+            if len(self._frames) >= 64:
+                self._frames.clear()
+            self._frames[n] = base
+        frame = base.copy()
+        frame["state_id"] = list(state_ids)
         return PairSet(self.data, frame, task="assembly", split=self.split)
 
     def _score_draw(self, states, j: int) -> np.ndarray:

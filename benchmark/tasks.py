@@ -52,8 +52,23 @@
     placed; no difficulty tiers. Pair ids ``<F>/<split>/neg/<state_id>/<r>`` and
     ``<F>/<split>/pos/<k:05d>``.
 
-``conformity`` and ``conformity-thesis`` train on ``train`` and are evaluated on
-``test`` (unseen furniture); ``conformity-ivar`` holds one furniture's states out.
+``conformity-progress``
+    The ``conformity-ivar`` labelling over every furniture of a split, from the
+    dataset's states alone (no assets): a drawing of F with a state of F, label 1 iff
+    the state is correct so far (``complete`` or ``incomplete``), 0 if ``misassembled``
+    -- the reward model of the ``assembly`` task on unseen furniture (trained on the
+    ``train`` furniture, e.g. version 2's 569). Per furniture F of the split: up to
+    :data:`PROGRESS_NEGATIVES` of its misassembled states (a seeded choice, so no
+    furniture outweighs the rest by its state count), each with one drawing of F at an
+    azimuth drawn uniformly from F's views of the split; positives, as many, cycle
+    through F's correct states and, independently, F's views, each in a seeded
+    permutation (all from ``rng_for("conformity-progress", split, F)``). Hard tier:
+    positives and misassembled states with every part placed; no difficulty tiers.
+    Pair ids ``<F>/neg/<state_id>`` and ``<F>/pos/<k:05d>``.
+
+``conformity``, ``conformity-thesis`` and ``conformity-progress`` train on ``train`` and
+are evaluated on ``test`` (unseen furniture); ``conformity-ivar`` holds one furniture's
+states out.
 """
 
 from __future__ import annotations
@@ -271,7 +286,61 @@ class OwnStates(Task):
         ], ignore_index=True)
 
 
+#: Misassembled states per furniture and split in :class:`ConformityProgress`.
+PROGRESS_NEGATIVES = 64
+
+
+class ConformityProgress(Task):
+    """Correct so far, or not, over every furniture of a split (module docstring)."""
+
+    name = "conformity-progress"
+    description = (
+        "drawing + a state of the drawn furniture -> is it a correct assembly so far? "
+        "Every furniture of the split, the dataset's states (the assembly task's reward model)"
+    )
+
+    def build(self, data: BenchmarkData, split: str) -> pd.DataFrame:
+        st = data.states[data.states["split"] == split]
+        views = data.views[data.views["split"] == split]
+        by_furniture = {f: g.sort_values(["azimuth", "view_id"], kind="stable")["view_id"]
+                        .to_numpy(str) for f, g in views.groupby("furniture_id", sort=True)}
+        parts = []
+        for f, mine in st.groupby("furniture_id", sort=True):
+            vw = by_furniture.get(f)
+            neg = mine[mine["kind"] == "misassembled"].sort_values("state_id")
+            correct = np.sort(mine.loc[mine["kind"] != "misassembled", "state_id"]
+                              .to_numpy(str))
+            if vw is None or not len(neg) or not len(correct):
+                continue  # nothing to tell apart (or no drawing) for this furniture
+            rng = rng_for("conformity-progress", split, f)
+            if len(neg) > PROGRESS_NEGATIVES:
+                keep = np.sort(rng.choice(len(neg), PROGRESS_NEGATIVES, replace=False))
+                neg = neg.iloc[keep]
+            n = len(neg)
+            sid = neg["state_id"].to_numpy(str)
+            common = {"split": split, "furniture_id": f, "class": mine["class"].iloc[0],
+                      "state_furniture_id": f, **_NO_DIFFICULTY}
+            parts.append(pd.DataFrame({
+                "pair_id": [f"{f}/neg/{s}" for s in sid], **common,
+                "view_id": vw[rng.integers(0, len(vw), n)], "state_id": sid,
+                "label": np.zeros(n, np.int8), "negative_kind": "misassembled",
+                "hard": (neg["n_placed"] == neg["n_parts"]).to_numpy(),
+            }))
+            parts.append(pd.DataFrame({
+                "pair_id": [f"{f}/pos/{k:05d}" for k in range(n)], **common,
+                "view_id": np.tile(rng.permutation(vw), -(-n // len(vw)))[:n],
+                "state_id": np.tile(rng.permutation(correct), -(-n // len(correct)))[:n],
+                "label": np.ones(n, np.int8), "negative_kind": "positive", "hard": True,
+            }))
+        if not parts:
+            raise DatasetError(f"{data.root}: task {self.name!r}: no furniture of split "
+                               f"{split!r} with both correct and misassembled states")
+        return pd.concat(parts, ignore_index=True)
+
+
 CONFORMITY = register_task(Conformity())
 CONFORMITY_THESIS = register_task(ConformityThesis())
 #: The thesis' reward-model data: Ivar's own states (``assembly-thesis`` trains on it).
 CONFORMITY_IVAR = register_task(OwnStates("conformity-ivar", "chair_ivar_0668"))
+#: The assembly task's reward-model data on unseen furniture.
+CONFORMITY_PROGRESS = register_task(ConformityProgress())

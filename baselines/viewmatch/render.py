@@ -17,6 +17,8 @@ from builder import camera
 SPLAT_CHANNELS = 5
 #: Channels of a drawing: max-pooled and mean-pooled ink.
 DRAWING_CHANNELS = 2
+#: z-buffer key of a pixel no point lands on.
+_NO_POINT = torch.iinfo(torch.int64).max
 
 
 def drawing_input(image: np.ndarray, res: int) -> np.ndarray:
@@ -115,17 +117,20 @@ class Splatter:
         pix = (tile + v * r + u).reshape(-1).long()
         z = z.reshape(-1)
         size = b * k * r * r
-        big = b * k * n
-        zbuf = torch.full((size,), float("inf"), device=dev).scatter_reduce_(
-            0, pix, z, reduce="amin", include_self=True)
-        gid = torch.arange(big, device=dev)
-        gid = torch.where(z <= zbuf[pix], gid, big)  # only the front points compete
-        winner = torch.full((size,), big, dtype=torch.long, device=dev).scatter_reduce_(
-            0, pix, gid, reduce="amin", include_self=True)
-        hit = winner < big
-        ncam = torch.einsum("bnj,bkij->bkni", normals, rot).reshape(-1, 3)
-        feats = torch.cat([torch.ones((big, 1), device=dev),
-                           ((z - camera.DISTANCE) / camera.BOUND_RADIUS)[:, None], ncam], dim=1)
-        feats = torch.cat([feats, torch.zeros((1, SPLAT_CHANNELS), device=dev)])  # empty pixel
-        out = feats[torch.where(hit, winner, big)]  # (size, 5)
-        return out.reshape(b, k, r, r, SPLAT_CHANNELS).permute(0, 1, 4, 2, 3).contiguous()
+        # one z-buffer pass: a point's key orders by depth, then by index (float32 bits
+        # of z made order-preserving as int32 in the high word, the point's index in the
+        # low one), so each pixel's minimum key is its nearest, lowest-index point
+        bits = z.view(torch.int32)
+        bits = torch.where(bits < 0, bits ^ 0x7FFFFFFF, bits)
+        key = (bits.long() << 32) | torch.arange(b * k * n, device=dev)
+        best = torch.full((size,), _NO_POINT, dtype=torch.long, device=dev).scatter_reduce_(
+            0, pix, key, reduce="amin", include_self=True)
+        hit = torch.nonzero(best != _NO_POINT).reshape(-1)
+        won = best[hit] & 0xFFFFFFFF  # (m,) index of each covered pixel's point
+        view = won // n  # its (cloud, azimuth) tile; only the winners' normals are turned
+        nrm = normals.reshape(b * n, 3)[(view // k) * n + won % n]
+        out = torch.zeros((SPLAT_CHANNELS, size), device=dev)
+        out[0, hit] = 1.0
+        out[1, hit] = (z[won] - camera.DISTANCE) / camera.BOUND_RADIUS
+        out[2:, hit] = torch.einsum("mj,mij->im", nrm, rot.reshape(b * k, 3, 3)[view])
+        return out.reshape(SPLAT_CHANNELS, b, k, r, r).permute(1, 2, 0, 3, 4).contiguous()

@@ -72,6 +72,36 @@ def test_splat_matches_the_camera_and_order():
     torch.testing.assert_close(img, again, rtol=0, atol=0)  # z-buffer: order-independent
 
 
+def test_splat_batches_clouds_and_breaks_depth_ties_by_index():
+    """Each cloud of a batch is splatted as if alone; of two points at the same depth in
+    one pixel the lower index wins."""
+    rng = np.random.default_rng(1)
+    pts = rng.uniform(-0.25, 0.25, (3, 300, 3)).astype(np.float32)
+    nrm = rng.normal(size=(3, 300, 3)).astype(np.float32)
+    az = np.array([[0, 90], [37, 200], [350, 5]])
+    sp = Splatter(32)
+    img = sp.splat(torch.from_numpy(pts), torch.from_numpy(nrm), az)
+    for i in range(3):
+        alone = sp.splat(torch.from_numpy(pts[i : i + 1]), torch.from_numpy(nrm[i : i + 1]),
+                         az[i : i + 1])
+        torch.testing.assert_close(img[i : i + 1], alone, rtol=0, atol=1e-7)
+    twin = np.stack([pts[0, 0], pts[0, 0]])[None]  # one place, two normals
+    tn = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]], np.float32)[None]
+    one = sp.splat(torch.from_numpy(twin), torch.from_numpy(tn), np.array([[0]]))[0, 0]
+    first = sp.splat(torch.from_numpy(twin[:, :1]), torch.from_numpy(tn[:, :1]),
+                     np.array([[0]]))[0, 0]
+    torch.testing.assert_close(one, first, rtol=0, atol=0)
+    # the depth order holds past the camera too (negative z: sign-magnitude float bits)
+    eye = camera.Camera(0.0).eye
+    behind = np.stack([2.0 * eye, 3.0 * eye]).astype(np.float32)[None]
+    img = sp.splat(torch.from_numpy(behind), torch.from_numpy(tn), np.array([[0]]))[0, 0]
+    lit = img[0].nonzero()
+    assert len(lit) == 1 and img[2:, lit[0, 0], lit[0, 1]].tolist() != [0.0, 0.0, 0.0]
+    far = sp.splat(torch.from_numpy(behind[:, 1:]), torch.from_numpy(tn[:, 1:]),
+                   np.array([[0]]))[0, 0]
+    torch.testing.assert_close(img, far, rtol=0, atol=0)  # z = -2 d beats z = -d
+
+
 def test_drawing_input_pools_ink():
     image = np.full((256, 256), 255, np.uint8)
     image[5, 9] = 0

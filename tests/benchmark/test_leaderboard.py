@@ -20,7 +20,9 @@ BASELINES = ["constant", "random", "silhouette"]
 @pytest.fixture(scope="module")
 def results_dir(synthetic_root, tmp_path_factory):
     out = tmp_path_factory.mktemp("lb-results")
+    # one task with difficulty tiers and one without
     code = main(["evaluate", "--data", str(synthetic_root), "--baselines", ",".join(BASELINES),
+                 "--tasks", "conformity,conformity-thesis",
                  "--seeds", "0,1", "--budget", "smoke", "--device", "cpu",
                  "--results", str(out)])
     assert code == 0

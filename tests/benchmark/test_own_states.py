@@ -73,7 +73,7 @@ def test_conformity_ivar_is_registered():
     task = get_task("conformity-ivar")
     assert isinstance(task, OwnStates) and task.furniture_id == "chair_ivar_0668"
     assert get_task("assembly-thesis").reward_task == "conformity-ivar"
-    assert get_task("assembly").reward_task is None
+    assert get_task("assembly").reward_task == "conformity-progress"  # unseen furniture
 
 
 def _ivar():
@@ -130,9 +130,10 @@ def test_assembly_thesis_trains_its_reward_model(smoke_dataset, tmp_path, capsys
     rc = main(["evaluate", "--tasks", "assembly-thesis", "--baselines", "greedy-learned2d",
                "--reward-model", "viewmatch", "--budget", "smoke", "--episodes", "1",
                "--data", str(smoke_dataset), "--assets", str(ikea_assets()),
-               "--results", str(out), "--device", "cpu"])
+               "--results", str(out), "--device", "cpu", "--reward-points", "512"])
     assert rc == 0
     rec = json.loads((out / "assembly-thesis__greedy-learned2d__seed0.json").read_text())
+    assert rec["env"]["reward_kwargs"]["n_points"] == 512  # the reward's cloud, not the data's
     trained = rec["baseline_config"]["reward_training"]
     assert trained["task"] == "conformity-ivar" and trained["model"] == "viewmatch"
     assert (out / "models" / "conformity-ivar__viewmatch__seed0" / "model.pt").is_file()

@@ -58,6 +58,40 @@ def test_thesis_pairing(synthetic_data, synthetic_root):
     pd.testing.assert_frame_equal(f, again)
 
 
+def test_progress_pairing(synthetic_data, synthetic_root, monkeypatch):
+    """conformity-progress: a furniture's own drawings and states, label 1 iff correct so
+    far, balanced per furniture, at most PROGRESS_NEGATIVES negatives each, seeded."""
+    from benchmark import tasks
+
+    st = synthetic_data.states.set_index("state_id")
+    vw = synthetic_data.views.set_index("view_id")
+    for split in ("train", "test"):
+        f = get_task("conformity-progress").pairs(synthetic_data, split).frame
+        assert f["pair_id"].is_unique and len(f)
+        assert (st.loc[f["state_id"], "furniture_id"].to_numpy() == f["furniture_id"]).all()
+        assert (vw.loc[f["view_id"], "furniture_id"].to_numpy() == f["furniture_id"]).all()
+        assert (st.loc[f["state_id"], "split"] == split).all()
+        assert (vw.loc[f["view_id"], "split"] == split).all()
+        kind = st.loc[f["state_id"], "kind"].to_numpy()
+        assert ((f["label"] == 1).to_numpy() == (kind != "misassembled")).all()
+        assert {"complete", "incomplete"} <= set(kind[f["label"].to_numpy() == 1])
+        for fid, g in f.groupby("furniture_id"):
+            neg = g[g["label"] == 0]
+            assert (g["label"] == 1).sum() == len(neg) == neg["state_id"].nunique()
+            have = ((st["furniture_id"] == fid) & (st["split"] == split)
+                    & (st["kind"] == "misassembled")).sum()
+            assert len(neg) == min(have, tasks.PROGRESS_NEGATIVES)
+        full = (st.loc[f["state_id"], "n_placed"] == st.loc[f["state_id"], "n_parts"]).to_numpy()
+        assert (f["hard"].to_numpy() == ((f["label"] == 1).to_numpy() | full)).all()
+    again = get_task("conformity-progress").pairs(BenchmarkData(synthetic_root), "test").frame
+    pd.testing.assert_frame_equal(f, again)
+    # the cap picks a seeded subset of each furniture's misassembled states
+    monkeypatch.setattr(tasks, "PROGRESS_NEGATIVES", 3)
+    small = tasks.ConformityProgress().build(BenchmarkData(synthetic_root), "test")
+    assert (small[small["label"] == 0].groupby("furniture_id").size() <= 3).all()
+    assert set(small["state_id"]) <= set(st.index[st["split"] == "test"])
+
+
 def test_unknown_split(synthetic_data):
     with pytest.raises(Exception, match="did you mean 'test'"):
         get_task("conformity").pairs(synthetic_data, "tests")
