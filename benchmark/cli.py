@@ -271,6 +271,8 @@ def _evaluate_assembly(args, tasks, policies, seeds, budget, device, results_dir
         reward_kwargs["learned2d"]["draws"] = args.reward_draws
     if args.reward_points is not None:
         reward_kwargs["learned2d"]["n_points"] = args.reward_points
+    if args.reward_potential != "score":
+        reward_kwargs["learned2d"]["potential"] = args.reward_potential
     if args.reward_checkpoint:
         reward_kwargs["learned2d"]["checkpoint"] = args.reward_checkpoint
     reward_options = _parse_options(args.reward_option or [])
@@ -424,6 +426,8 @@ def _cmd_bench_env(args) -> int:
             reward_kwargs["draws"] = args.reward_draws
         if args.reward_points is not None:
             reward_kwargs["n_points"] = args.reward_points
+        if args.reward_potential != "score":
+            reward_kwargs["potential"] = args.reward_potential
         if args.reward_checkpoint:
             reward_kwargs["checkpoint"] = args.reward_checkpoint
         if args.reward_option:
@@ -431,9 +435,9 @@ def _cmd_bench_env(args) -> int:
         what = (f"learned2d ({args.reward_model}, {args.reward_draws} draw(s) of "
                 f"{args.reward_points or 2048} points)")
     elif (args.reward_checkpoint or args.reward_option or args.reward_draws != 1
-          or args.reward_points is not None):
-        raise ConfigError("--reward-checkpoint/--reward-option/--reward-draws/--reward-points "
-                          "apply to --reward learned2d")
+          or args.reward_points is not None or args.reward_potential != "score"):
+        raise ConfigError("--reward-checkpoint/--reward-option/--reward-draws/--reward-points/"
+                          "--reward-potential apply to --reward learned2d")
     with console.status("stepping") as status:
         figures = bench_env(furniture, episodes=args.episodes, policy=args.policy,
                             reward=args.reward, n_points=args.n_points,
@@ -521,6 +525,9 @@ def parser() -> argparse.ArgumentParser:
                    help="an option of the --reward-model (repeatable; also used to train it)")
     g.add_argument("--reward-draws", type=cliargs.int_range(1, 64), default=1, metavar="K",
                    help="learned2d: clouds scored per state, logits averaged (default 1)")
+    g.add_argument("--reward-potential", choices=["score", "logit"], default="score",
+                   help="learned2d: the potential is the model's score in [0, 1] (default) or "
+                        "its logit (same ranking; wider step rewards where scores saturate)")
     g.add_argument("--reward-points", type=cliargs.int_range(16, 1 << 20), default=None,
                    metavar="N", help="learned2d: points of the reward's own cloud of a state "
                                      "(default 2048, the dataset's; the observation keeps its own)")
@@ -575,6 +582,9 @@ def parser() -> argparse.ArgumentParser:
                    help="an option of the --reward-model (repeatable)")
     p.add_argument("--reward-draws", type=cliargs.int_range(1, 64), default=1, metavar="K",
                    help="learned2d: clouds scored per state, logits averaged (default 1)")
+    p.add_argument("--reward-potential", choices=["score", "logit"], default="score",
+                   help="learned2d: the potential is the model's score in [0, 1] (default) or "
+                        "its logit (same ranking; wider step rewards where scores saturate)")
     p.add_argument("--reward-points", type=cliargs.int_range(16, 1 << 20), default=None,
                    metavar="N", help="learned2d: points of the reward's own cloud of a state "
                                      "(default 2048; --n-points is the observation's)")

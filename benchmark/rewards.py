@@ -48,7 +48,9 @@ evaluate candidate actions without side effects (:meth:`AssembleEnv.peek`).
     ``rng_for("learned2d", furniture, state key, j)``) and averages their logits: a
     reward ranks the successors of one state, which on Ivar can differ by less than
     two 2048-point draws of the same state do (docs/benchmark.md, Assembly), so a
-    model's verdict on one draw is partly the draw's. It costs ``k`` scorings a state.
+    model's verdict on one draw is partly the draw's. It costs ``k`` scorings a state;
+    a denser cloud (``n_points``) is the cheaper way to a quieter draw.
+    ``potential="logit"``: ``phi`` is the (mean) logit instead of the score.
 """
 
 from __future__ import annotations
@@ -334,6 +336,12 @@ class Learned2D(RewardProvider):
     draws : int
         Clouds scored per state; the potential is the sigmoid of their mean logit
         (scores clipped to ``[1e-9, 1 - 1e-9]``). 1: the score of one cloud, as is.
+    potential : ``"score"`` or ``"logit"``
+        ``phi`` is the score in [0, 1] (the thesis') or its logit (the mean logit of
+        the draws, in about [-20.7, 20.7]). The ranking of states is the same, so a
+        greedy policy acts the same; a model that saturates near 1 for right and wrong
+        states alike leaves step rewards of 1e-4 under ``"score"``, which the logit
+        spreads to the model's own margins (what PPO's returns can see).
     """
 
     name = "learned2d"
@@ -352,6 +360,7 @@ class Learned2D(RewardProvider):
         device: str = "cpu",
         options: dict | None = None,
         draws: int = 1,
+        potential: str = "score",
     ):
         super().__init__(furniture, goal=goal, bonus=bonus)
 
@@ -360,6 +369,9 @@ class Learned2D(RewardProvider):
         if isinstance(draws, bool) or not isinstance(draws, (int, np.integer)) or draws < 1:
             raise ConfigError(f"learned2d: draws must be an integer >= 1, got {draws!r}")
         self.draws = int(draws)
+        if potential not in ("score", "logit"):
+            raise ConfigError(f"learned2d: potential must be 'score' or 'logit', got {potential!r}")
+        self.potential = potential
         cls = get_baseline(model)
         if not (isinstance(cls, type) and issubclass(cls, Baseline)):
             raise ConfigError(f"learned2d: {model!r} is not a conformity baseline")
@@ -430,17 +442,21 @@ class Learned2D(RewardProvider):
 
     def _score(self, states):
         scores = [self._score_draw(states, j) for j in range(self.draws)]
-        if self.draws == 1:
+        if self.draws == 1 and self.potential == "score":
             return [(float(v), {"score": float(v)}) for v in scores[0]]
         p = np.clip(scores, 1e-9, 1 - 1e-9)
-        logits = sum(np.log(p) - np.log1p(-p))  # over draws, in draw order
-        scores = 1.0 / (1.0 + np.exp(-logits / self.draws))
-        return [(float(v), {"score": float(v), "draws": self.draws}) for v in scores]
+        logits = sum(np.log(p) - np.log1p(-p)) / self.draws  # mean, over draws in order
+        scores = 1.0 / (1.0 + np.exp(-logits))
+        extra = {"draws": self.draws} if self.draws > 1 else {}
+        if self.potential == "logit":
+            return [(float(z), {"score": float(v), "logit": float(z), **extra})
+                    for v, z in zip(scores, logits, strict=True)]
+        return [(float(v), {"score": float(v), **extra}) for v in scores]
 
     def config(self) -> dict:
         return {**super().config(), "model": self.model_name, "checkpoint": self.checkpoint,
                 "split": self.split, "n_points": self.n_points, "options": self.options,
-                "draws": self.draws}
+                "draws": self.draws, "potential": self.potential}
 
 
 #: Reward name -> provider class.

@@ -128,11 +128,13 @@ def test_bench_env_learned2d_reward_options(capsys):
     assert figures["env_reward_kwargs"] == {"model": "random"}
     code = main(["bench-env", "--furniture", "chair_bernhard_0146", "--episodes", "1",
                  "--n-points", "64", "--assets", str(ASSETS), "--json", "--reward", "learned2d",
-                 "--reward-model", "random", "--reward-points", "256"])
+                 "--reward-model", "random", "--reward-points", "256",
+                 "--reward-potential", "logit"])
     assert code == 0
     figures = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     # the reward's own cloud size; the observation keeps --n-points
-    assert figures["env_reward_kwargs"] == {"model": "random", "n_points": 256}
+    assert figures["env_reward_kwargs"] == {"model": "random", "n_points": 256,
+                                            "potential": "logit"}
     assert figures["env_n_points"] == 64
     code = main(["bench-env", "--furniture", "chair_bernhard_0146", "--episodes", "1",
                  "--assets", str(ASSETS), "--reward-checkpoint", "x.pt"])

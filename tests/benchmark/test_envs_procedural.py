@@ -156,3 +156,36 @@ def test_learned2d_draws_average_the_logits_of_several_clouds(table):
     for bad in (0, -1, 1.5, True):
         with pytest.raises(ConfigError, match="draws"):
             Learned2D(table, goal=env.goal, model="silhouette", draws=bad)
+
+
+def test_learned2d_logit_potential_keeps_the_ranking_and_spreads_saturated_scores(table):
+    """``potential="logit"``: phi is the logit of the score (of the mean logit over draws),
+    so states rank as under the score, and scores that differ by 1e-4 near 1 differ by
+    their logits' margin."""
+    from benchmark.rewards import Learned2D
+    from builder.errors import ConfigError
+
+    env = AssembleEnv(table, observe=("graph",))
+    env.reset(seed=0)
+    states = [s for s in env.successors(env.valid_actions()[:6])]
+
+    class Saturated:  # scores near 1: sigmoid(10 + 100 * the points' mean x)
+        def predict(self, pairs):
+            pts = pairs.data.clouds(list(pairs.frame["state_id"]))[0]
+            return 1 / (1 + np.exp(-10 - 100 * pts[:, :, 0].mean(axis=1).astype(np.float64)))
+
+    for draws in (1, 2):
+        score = Learned2D(table, goal=env.goal, model="silhouette", draws=draws)
+        logit = Learned2D(table, goal=env.goal, model="silhouette", draws=draws,
+                          potential="logit")
+        score.model = logit.model = Saturated()
+        assert logit.config()["potential"] == "logit" and score.config()["potential"] == "score"
+        s = np.array([v for v, _ in score.scores(states)])
+        z = [(v, t) for v, t in logit.scores(states)]
+        phi = np.array([v for v, _ in z])
+        np.testing.assert_allclose(phi, np.log(s) - np.log1p(-s), rtol=1e-6)
+        np.testing.assert_allclose([t["score"] for _, t in z], s, rtol=1e-12)
+        assert (np.argsort(phi, kind="stable") == np.argsort(s, kind="stable")).all()
+        assert np.ptp(s) < 1e-3 and np.ptp(phi) > 1000 * np.ptp(s) > 0
+    with pytest.raises(ConfigError, match="potential"):
+        Learned2D(table, goal=env.goal, model="silhouette", potential="log")
