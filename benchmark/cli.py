@@ -266,18 +266,7 @@ def _evaluate_assembly(args, tasks, policies, seeds, budget, device, results_dir
 
     furniture = [s.strip() for s in args.furniture.split(",") if s.strip()] if args.furniture \
         else None
-    reward_kwargs = {"learned2d": {"model": args.reward_model}}
-    if args.reward_draws != 1:
-        reward_kwargs["learned2d"]["draws"] = args.reward_draws
-    if args.reward_points is not None:
-        reward_kwargs["learned2d"]["n_points"] = args.reward_points
-    if args.reward_potential != "score":
-        reward_kwargs["learned2d"]["potential"] = args.reward_potential
-    if args.reward_checkpoint:
-        reward_kwargs["learned2d"]["checkpoint"] = args.reward_checkpoint
-    reward_options = _parse_options(args.reward_option or [])
-    if reward_options:
-        reward_kwargs["learned2d"]["options"] = reward_options
+    reward_kwargs = {"learned2d": _learned2d_kwargs(args)}
     log.info("assembly: tasks %s; policies %s; seeds %s; budget %s; device %s; learned2d "
              "model %s", ", ".join(tasks), ", ".join(policies), seeds, budget.name, device,
              args.reward_model)
@@ -299,7 +288,8 @@ def _evaluate_assembly(args, tasks, policies, seeds, budget, device, results_dir
                                  args.reward_model, t, s, data.root)
                         trained[t, s] = assembly_tasks.train_reward(
                             t, args.reward_model, s, budget, device, data=data,
-                            results_dir=results_dir, options=reward_options)
+                            results_dir=results_dir,
+                            options=reward_kwargs["learned2d"].get("options"))
                         got = trained[t, s]
                         console.print(
                             f"  {got['task']} / {args.reward_model} / seed {s}: held-out "
@@ -393,6 +383,44 @@ def _cmd_score(args) -> int:
     return 0
 
 
+def _add_learned2d_args(group, *, checkpoint_help: str, option_help: str) -> None:
+    """The ``learned2d`` reward's options, as ``evaluate`` and ``bench-env`` take them."""
+    group.add_argument("--reward-model", default="silhouette", metavar="BASELINE",
+                       help="conformity baseline behind the learned2d reward "
+                            "(default: silhouette)")
+    group.add_argument("--reward-checkpoint", default=None, metavar="FILE", help=checkpoint_help)
+    group.add_argument("--reward-option", action="append", default=[], metavar="NAME=VALUE",
+                       help=option_help)
+    group.add_argument("--reward-draws", type=cliargs.int_range(1, 64), default=1, metavar="K",
+                       help="learned2d: clouds scored per state, logits averaged (default 1)")
+    group.add_argument("--reward-points", type=cliargs.int_range(16, 1 << 20), default=None,
+                       metavar="N", help="learned2d: points of the reward's own cloud of a "
+                                         "state (default 2048, the dataset's; the observation "
+                                         "keeps its own)")
+    group.add_argument("--reward-potential", choices=["score", "logit"], default="score",
+                       help="learned2d: the potential is the model's score in [0, 1] (default) "
+                            "or its logit (same ranking; wider step rewards where scores "
+                            "saturate)")
+
+
+def _learned2d_kwargs(args) -> dict:
+    """``Learned2D`` keyword arguments from :func:`_add_learned2d_args`' options (defaults
+    left out, so results of default runs record what they did before these options)."""
+    kw: dict = {"model": args.reward_model}
+    if args.reward_draws != 1:
+        kw["draws"] = args.reward_draws
+    if args.reward_points is not None:
+        kw["n_points"] = args.reward_points
+    if args.reward_potential != "score":
+        kw["potential"] = args.reward_potential
+    if args.reward_checkpoint:
+        kw["checkpoint"] = args.reward_checkpoint
+    options = _parse_options(args.reward_option or [])
+    if options:
+        kw["options"] = options
+    return kw
+
+
 def _cmd_bench_env(args) -> int:
     # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from rich.console import Console
@@ -421,17 +449,7 @@ def _cmd_bench_env(args) -> int:
     reward_kwargs = None
     what = args.reward
     if args.reward == "learned2d":
-        reward_kwargs = {"model": args.reward_model}
-        if args.reward_draws != 1:
-            reward_kwargs["draws"] = args.reward_draws
-        if args.reward_points is not None:
-            reward_kwargs["n_points"] = args.reward_points
-        if args.reward_potential != "score":
-            reward_kwargs["potential"] = args.reward_potential
-        if args.reward_checkpoint:
-            reward_kwargs["checkpoint"] = args.reward_checkpoint
-        if args.reward_option:
-            reward_kwargs["options"] = _parse_options(args.reward_option)
+        reward_kwargs = _learned2d_kwargs(args)
         what = (f"learned2d ({args.reward_model}, {args.reward_draws} draw(s) of "
                 f"{args.reward_points or 2048} points)")
     elif (args.reward_checkpoint or args.reward_option or args.reward_draws != 1
@@ -515,22 +533,10 @@ def parser() -> argparse.ArgumentParser:
     g.add_argument("--episodes", type=cliargs.int_range(1, 100_000), default=None,
                    help="episodes per furniture and seed (default: by budget, smoke 3, cpu 20, "
                         "full 100)")
-    g.add_argument("--reward-model", default="silhouette", metavar="BASELINE",
-                   help="conformity baseline behind the learned2d reward (default: silhouette)")
-    g.add_argument("--reward-checkpoint", default=None, metavar="FILE",
-                   help="weights for a learned2d model that trains (default: trained as the "
-                        "task says, e.g. assembly-thesis on conformity-ivar's train split of "
-                        "--data)")
-    g.add_argument("--reward-option", action="append", default=[], metavar="NAME=VALUE",
-                   help="an option of the --reward-model (repeatable; also used to train it)")
-    g.add_argument("--reward-draws", type=cliargs.int_range(1, 64), default=1, metavar="K",
-                   help="learned2d: clouds scored per state, logits averaged (default 1)")
-    g.add_argument("--reward-potential", choices=["score", "logit"], default="score",
-                   help="learned2d: the potential is the model's score in [0, 1] (default) or "
-                        "its logit (same ranking; wider step rewards where scores saturate)")
-    g.add_argument("--reward-points", type=cliargs.int_range(16, 1 << 20), default=None,
-                   metavar="N", help="learned2d: points of the reward's own cloud of a state "
-                                     "(default 2048, the dataset's; the observation keeps its own)")
+    _add_learned2d_args(g, checkpoint_help=(
+        "weights for a learned2d model that trains (default: trained as the task says, e.g. "
+        "assembly-thesis on conformity-ivar's train split of --data)"),
+        option_help="an option of the --reward-model (repeatable; also used to train it)")
     g.add_argument("--record", metavar="DIR", default=None,
                    help="write each furniture's first episode as MCAP under DIR")
     p.add_argument("--option", action="append", metavar="NAME=VALUE",
@@ -574,20 +580,8 @@ def parser() -> argparse.ArgumentParser:
                    help="per furniture (the first is cold)")
     p.add_argument("--policy", choices=["random", "greedy"], default="random")
     p.add_argument("--reward", choices=["oracle3d", "learned2d"], default="oracle3d")
-    p.add_argument("--reward-model", default="silhouette", metavar="BASELINE",
-                   help="conformity baseline behind learned2d (default: silhouette)")
-    p.add_argument("--reward-checkpoint", default=None, metavar="FILE",
-                   help="trained weights of a --reward-model that trains")
-    p.add_argument("--reward-option", action="append", default=[], metavar="NAME=VALUE",
-                   help="an option of the --reward-model (repeatable)")
-    p.add_argument("--reward-draws", type=cliargs.int_range(1, 64), default=1, metavar="K",
-                   help="learned2d: clouds scored per state, logits averaged (default 1)")
-    p.add_argument("--reward-potential", choices=["score", "logit"], default="score",
-                   help="learned2d: the potential is the model's score in [0, 1] (default) or "
-                        "its logit (same ranking; wider step rewards where scores saturate)")
-    p.add_argument("--reward-points", type=cliargs.int_range(16, 1 << 20), default=None,
-                   metavar="N", help="learned2d: points of the reward's own cloud of a state "
-                                     "(default 2048; --n-points is the observation's)")
+    _add_learned2d_args(p, checkpoint_help="trained weights of a --reward-model that trains",
+                        option_help="an option of the --reward-model (repeatable)")
     p.add_argument("--n-points", type=cliargs.int_range(16, 1 << 20), default=2048,
                    help="observed cloud size (16 to 1048576)")
     p.add_argument("--assets", metavar="DIR", default=None)
