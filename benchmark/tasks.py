@@ -262,28 +262,41 @@ class OwnStates(Task):
             raise DatasetError(f"{data.root}: task {self.name!r}: no {split} "
                                f"{'views' if len(neg) else 'misassembled states'} of {f!r}")
         r = OWN_VIEWS_PER_STATE[split]
-        n = len(neg) * r
-        rng = rng_for("own-states", f, split)
-        neg_views = views[rng.integers(0, len(views), n)]
-        pos_views = np.tile(rng.permutation(views), -(-n // len(views)))[:n]
-        pos_states = np.tile(rng.permutation(correct), -(-n // len(correct)))[:n]
         sid = np.repeat(neg.index.to_numpy(str), r)
         rep = np.tile(np.arange(r), len(neg))
-        full = np.repeat((neg["n_placed"] == neg["n_parts"]).to_numpy(), r)
-        common = {"split": split, "furniture_id": f, "class": st["class"].iloc[0],
-                  "state_furniture_id": f, **_NO_DIFFICULTY}
-        return pd.concat([
-            pd.DataFrame({
-                "pair_id": [f"{f}/{split}/neg/{s}/{k}" for s, k in zip(sid, rep, strict=True)],
-                **common, "view_id": neg_views, "state_id": sid,
-                "label": np.zeros(n, np.int8), "negative_kind": "misassembled", "hard": full,
-            }),
-            pd.DataFrame({
-                "pair_id": [f"{f}/{split}/pos/{k:05d}" for k in range(n)],
-                **common, "view_id": pos_views, "state_id": pos_states,
-                "label": np.ones(n, np.int8), "negative_kind": "positive", "hard": True,
-            }),
-        ], ignore_index=True)
+        return _correct_so_far_pairs(
+            f, st["class"].iloc[0], split, rng_for("own-states", f, split), views, correct,
+            neg_states=sid, neg_pair_ids=[f"{f}/{split}/neg/{s}/{k}"
+                                          for s, k in zip(sid, rep, strict=True)],
+            neg_hard=np.repeat((neg["n_placed"] == neg["n_parts"]).to_numpy(), r),
+            pos_prefix=f"{f}/{split}/pos")
+
+
+def _correct_so_far_pairs(f: str, cls: str, split: str, rng: np.random.Generator,
+                          views: np.ndarray, correct: np.ndarray, *, neg_states: np.ndarray,
+                          neg_pair_ids: list[str], neg_hard: np.ndarray,
+                          pos_prefix: str) -> pd.DataFrame:
+    """The pairs of one furniture under the "correct so far" labelling (``conformity-ivar``,
+    ``conformity-progress``): each negative (misassembled) state with a drawing at an
+    azimuth drawn from ``views``, then as many positives cycling through ``views`` and
+    ``correct`` in permutations, in this order from ``rng``."""
+    n = len(neg_states)
+    neg_views = views[rng.integers(0, len(views), n)]
+    pos_views = np.tile(rng.permutation(views), -(-n // len(views)))[:n]
+    pos_states = np.tile(rng.permutation(correct), -(-n // len(correct)))[:n]
+    common = {"split": split, "furniture_id": f, "class": cls, "state_furniture_id": f,
+              **_NO_DIFFICULTY}
+    return pd.concat([
+        pd.DataFrame({
+            "pair_id": neg_pair_ids, **common, "view_id": neg_views, "state_id": neg_states,
+            "label": np.zeros(n, np.int8), "negative_kind": "misassembled", "hard": neg_hard,
+        }),
+        pd.DataFrame({
+            "pair_id": [f"{pos_prefix}/{k:05d}" for k in range(n)],
+            **common, "view_id": pos_views, "state_id": pos_states,
+            "label": np.ones(n, np.int8), "negative_kind": "positive", "hard": True,
+        }),
+    ], ignore_index=True)
 
 
 #: Misassembled states per furniture and split in :class:`ConformityProgress`.
@@ -316,22 +329,11 @@ class ConformityProgress(Task):
             if len(neg) > PROGRESS_NEGATIVES:
                 keep = np.sort(rng.choice(len(neg), PROGRESS_NEGATIVES, replace=False))
                 neg = neg.iloc[keep]
-            n = len(neg)
             sid = neg["state_id"].to_numpy(str)
-            common = {"split": split, "furniture_id": f, "class": mine["class"].iloc[0],
-                      "state_furniture_id": f, **_NO_DIFFICULTY}
-            parts.append(pd.DataFrame({
-                "pair_id": [f"{f}/neg/{s}" for s in sid], **common,
-                "view_id": vw[rng.integers(0, len(vw), n)], "state_id": sid,
-                "label": np.zeros(n, np.int8), "negative_kind": "misassembled",
-                "hard": (neg["n_placed"] == neg["n_parts"]).to_numpy(),
-            }))
-            parts.append(pd.DataFrame({
-                "pair_id": [f"{f}/pos/{k:05d}" for k in range(n)], **common,
-                "view_id": np.tile(rng.permutation(vw), -(-n // len(vw)))[:n],
-                "state_id": np.tile(rng.permutation(correct), -(-n // len(correct)))[:n],
-                "label": np.ones(n, np.int8), "negative_kind": "positive", "hard": True,
-            }))
+            parts.append(_correct_so_far_pairs(
+                f, mine["class"].iloc[0], split, rng, vw, correct, neg_states=sid,
+                neg_pair_ids=[f"{f}/neg/{s}" for s in sid],
+                neg_hard=(neg["n_placed"] == neg["n_parts"]).to_numpy(), pos_prefix=f"{f}/pos"))
         if not parts:
             raise DatasetError(f"{data.root}: task {self.name!r}: no furniture of split "
                                f"{split!r} with both correct and misassembled states")
