@@ -528,17 +528,23 @@ def _ablation_html(rs: list[dict]) -> str:
         if not entry:
             continue
         drop = entry.get("drop")
+        bound = (entry.get("perfect_reader") or {}).get("drop")
         cells = [html.escape(r["baseline"]), _value_ci(rec["metrics"]["auroc"]),
-                 _value_ci(entry["auroc"]), "–" if drop is None else f"{drop:+.3f}"]
+                 _value_ci(entry["auroc"]), "–" if drop is None else f"{drop:+.3f}",
+                 "–" if bound is None else f"{bound:+.3f}"]
         rows.append("<tr>" + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
     if not rows:
         return ""
     return "\n".join(["<h3>Shuffled-drawing ablation</h3>",
                       "<p>Lowest seed of each trained baseline, scored again with each pair's "
                       "drawing replaced by another pair's of the same class: a model that "
-                      "ignores the drawing shows no drop.</p>",
+                      "ignores the drawing shows no drop. A perfect reader of the drawing "
+                      "would drop as much as the last column (less where a class has few "
+                      "furniture: their shuffled drawings are mostly views of the same "
+                      "one).</p>",
                       "<table><thead><tr><th>baseline</th><th>AUROC</th><th>AUROC, shuffled "
-                      "drawings</th><th>drop</th></tr></thead><tbody>", *rows,
+                      "drawings</th><th>drop</th><th>perfect reader's drop</th></tr></thead>"
+                      "<tbody>", *rows,
                       "</tbody></table>"])
 
 

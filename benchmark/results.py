@@ -23,8 +23,10 @@ package data, is the contract every written, scored or loaded result is checked 
     curves       {roc, hard_roc, subtle_roc, ambiguous_roc: {fpr, tpr}}
     samples      [{pair_id, label, negative_kind, hard, score}] (a fixed few per task)
     ablation     (baselines that train) {shuffled_drawing: {auroc: {value, ci95},
-                  per_class: {class: auroc}, hard_auroc, drop, shuffle}}: the same model
-                  on drawings permuted within each class (benchmark/ablation.py);
+                  per_class: {class: auroc}, hard_auroc, drop, shuffle, perfect_reader:
+                  {auroc, drop, reader}}}: the same model on drawings permuted within
+                  each class, and a perfect reader's figures on that shuffle
+                  (benchmark/ablation.py);
                   timings then also hold ablation_s (not part of total_s)
     training     (baselines that report it) {curves: {model: {epoch, train_loss,
                   train_accuracy, val_loss, val_accuracy, ...}}, per_class, throughput:

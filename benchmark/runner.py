@@ -146,7 +146,8 @@ def with_shuffled_drawing_ablation(record: dict, model, test: PairSet, budget: B
                                       f"baseline {baseline_name!r} (shuffled drawings)")
     rep = metrics.report(shuffled.frame, scores, task=test.task, split=test.split,
                          n_resamples=budget.bootstrap)
-    entry = ablation.summarize(rep, record["metrics"]["auroc"].get("value"))
+    entry = ablation.summarize(rep, record["metrics"]["auroc"].get("value"),
+                               ablation.reader_bound(test, shuffled))
     timings = {**record["timings"], "ablation_s": round(time.perf_counter() - t0, 4)}
     return {**record, "timings": timings,
             "ablation": {**record.get("ablation", {}), "shuffled_drawing": entry}}
