@@ -51,7 +51,9 @@ class Settings:
     val_pairs : int
         Validation pairs scored after each epoch (a fixed stratified sample).
     val_azimuth_step : int
-        Azimuth step of that validation scoring (a cheaper, coarser search; curves only).
+        Coarse step of that validation scoring: every ``val_azimuth_step``-th azimuth
+        of the split, then those within ``val_azimuth_step - 1`` of each pair's best
+        (the ``coarse_step`` search; a cheaper search, curves only).
     resample_clouds : bool
         Where the data can draw fresh clouds of its states (``resampled_clouds``, e.g.
         :class:`benchmark.own_states.OwnStatesData`), epoch ``e > 1`` trains on draw
@@ -276,7 +278,11 @@ class ViewMatch(Baseline):
                 curves["train_seconds"].append(round(t_train, 3))
                 self.net = net
                 if val is not None:
-                    vs = self._score(val, s.val_azimuth_step, label="val")
+                    # coarse-to-fine, not every k-th azimuth alone: train and val drawings
+                    # lie on all 360 degrees, so a k-th-azimuth grid misses most drawings'
+                    # own view by up to k/2 degrees (exhaustive val AUROC 0.936 where the
+                    # grid alone gave 0.799, version 2.3.0)
+                    vs = self._score(val, 1, coarse=s.val_azimuth_step, label="val")
                     y_val = val.labels.astype(np.float64)
                     p = np.clip(vs, 1e-7, 1 - 1e-7)
                     curves["val_loss"].append(float(-np.mean(
@@ -334,9 +340,11 @@ class ViewMatch(Baseline):
         return self._score(pairs, step, per_azimuth=True)
 
     def _score(self, pairs: PairSet, step: int | None, *, per_azimuth: bool = False,
-               label: str | None = None):
+               label: str | None = None, coarse: int | None = None):
         """Scores ``(n,) float64`` (or per-azimuth logits) of pairs; each cloud splatted
-        and each drawing encoded once, clouds in chunks of states."""
+        and each drawing encoded once, clouds in chunks of states. ``step``: every
+        ``step``-th azimuth of the split only; ``coarse``: the coarse-to-fine search with
+        that step (default: the ``coarse_step`` option)."""
         # lazy: torch is heavy; only code that builds a model imports it
         import torch
 
@@ -349,10 +357,12 @@ class ViewMatch(Baseline):
         f = pairs.frame
         state_ids, state_index = np.unique(f["state_id"].to_numpy(str), return_inverse=True)
         view_ids, view_index = np.unique(f["view_id"].to_numpy(str), return_inverse=True)
-        coarse = int(self.opts.get("coarse_step") or 1)
+        coarse = int(coarse or self.opts.get("coarse_step") or 1)
         full = azim
         if coarse > 1 and not per_azimuth and net.pooling == "max":
             azim = full[::coarse]
+        elif coarse > 1 and not per_azimuth:  # no fine stage for a soft pooling
+            azim, coarse = full[::coarse], 1
         else:
             coarse = 1
         a = len(azim)

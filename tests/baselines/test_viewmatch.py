@@ -17,6 +17,7 @@ from builder import camera
 from builder.errors import ConfigError
 
 SMOKE = get_budget("smoke")
+SMOKE_SETTINGS = SETTINGS["smoke"]
 
 
 def _small(pairs, n=96):
@@ -253,3 +254,19 @@ def test_coarse_to_fine_search_is_bounded_by_the_exhaustive_one(synthetic_data):
     tol = 1e-6
     assert (fast <= exhaustive + tol).all() and (fast >= coarse_only - tol).all()
     assert np.mean(np.isclose(fast, exhaustive)) > 0.5  # the best azimuth is mostly found
+
+
+def test_validation_curve_searches_coarse_to_fine_over_every_azimuth(synthetic_data):
+    # the val drawings lie on all 360 degrees: a grid of every k-th azimuth alone misses
+    # their own view (2.3.0: 0.799 on the grid, 0.936 exhaustive), so the curve refines
+    m = _fitted(synthetic_data)
+    val = m._val_pairs(get_task("conformity").pairs(synthetic_data, "train"))
+    k = SMOKE_SETTINGS.val_azimuth_step
+    y = val.labels.astype(np.float64)
+    refined, grid = m._score(val, 1, coarse=k), m._score(val, k)
+    assert (refined >= grid - 1e-6).all() and (refined > grid + 1e-6).any()
+    from sklearn.metrics import roc_auc_score
+
+    assert m.training_report()["curves"]["viewmatch"]["val_auroc"][-1] == pytest.approx(
+        roc_auc_score(y, refined), abs=1e-12)
+    assert roc_auc_score(y, refined) != pytest.approx(roc_auc_score(y, grid), abs=1e-9)
