@@ -106,8 +106,15 @@ class Baseline(abc.ABC):
         #: The option values given (names declared in :attr:`options`).
         self.opts: dict[str, str] = dict(options or {})
 
+    def train_pairs_cap(self) -> int | None:
+        """How many training pairs the runner gives :meth:`fit` (a deterministic stratified
+        sample; ``None``: all): the budget's ``max_train_pairs``. The cap bounds a
+        baseline whose cost grows with the pool; one that draws a fixed number of pairs
+        per epoch may take a larger pool at the same cost (override)."""
+        return self.budget.max_train_pairs
+
     def fit(self, pairs: PairSet) -> None:  # noqa: B027 - optional hook, no-op by default
-        """Learn from training pairs (already capped to ``budget.max_train_pairs``)."""
+        """Learn from training pairs (already capped to :meth:`train_pairs_cap`)."""
 
     @abc.abstractmethod
     def predict(self, pairs: PairSet) -> np.ndarray:

@@ -187,7 +187,7 @@ def run_one(
     n_train = 0
     if cls.trains:
         train = task.pairs(data, task.train_split)
-        train = cap_pairs(train, budget.max_train_pairs, rng_for("train-cap", task.name, seed))
+        train = cap_pairs(train, model.train_pairs_cap(), rng_for("train-cap", task.name, seed))
         n_train = len(train)
         timings["load_s"] = time.perf_counter() - t0
         t0 = time.perf_counter()

@@ -54,6 +54,11 @@ class Settings:
         Coarse step of that validation scoring: every ``val_azimuth_step``-th azimuth
         of the split, then those within ``val_azimuth_step - 1`` of each pair's best
         (the ``coarse_step`` search; a cheaper search, curves only).
+    train_pool : str
+        ``"budget"``: the runner caps the training pairs at the budget's
+        ``max_train_pairs``; ``"all"``: every training pair is in the pool the epochs
+        draw from. The cost is set by ``pairs_per_epoch`` x epochs either way, so a
+        larger pool costs only its loading (chosen on validation: see docs/benchmark.md).
     resample_clouds : bool
         Where the data can draw fresh clouds of its states (``resampled_clouds``, e.g.
         :class:`benchmark.own_states.OwnStatesData`), epoch ``e > 1`` trains on draw
@@ -74,6 +79,7 @@ class Settings:
     val_azimuth_step: int = 6
     threads: int = 2
     resample_clouds: bool = True
+    train_pool: str = "budget"
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -82,8 +88,9 @@ class Settings:
 SETTINGS: dict[str, Settings] = {
     "smoke": Settings(width=8, train_azimuths=3, pairs_per_epoch=512, val_pairs=100,
                       val_azimuth_step=12),
-    # sized for <= 30 min on 2 shared cores (train pairs/s measured in the run's curves)
-    "cpu": Settings(width=12, train_azimuths=3, pairs_per_epoch=8000),
+    # sized for <= 30 min on 2 shared cores (train pairs/s measured in the run's curves);
+    # pool and pairs per epoch chosen on 2.3.0 validation (docs/benchmark.md, ViewMatch)
+    "cpu": Settings(width=12, train_azimuths=3, pairs_per_epoch=40000, train_pool="all"),
     "full": Settings(width=32, train_azimuths=8, val_pairs=1500, val_azimuth_step=2),
 }
 
@@ -186,6 +193,9 @@ class ViewMatch(Baseline):
                 x = memo[v] = drawing_input(data.image(v), self.settings.res)
             out[i] = x
         return out
+
+    def train_pairs_cap(self) -> int | None:
+        return None if self.settings.train_pool == "all" else self.budget.max_train_pairs
 
     def scoring_azimuths(self, data, split: str) -> np.ndarray:
         step = int(self.opts.get("azimuth_step") or self.settings.azimuth_step)

@@ -270,3 +270,10 @@ def test_validation_curve_searches_coarse_to_fine_over_every_azimuth(synthetic_d
     assert m.training_report()["curves"]["viewmatch"]["val_auroc"][-1] == pytest.approx(
         roc_auc_score(y, refined), abs=1e-12)
     assert roc_auc_score(y, refined) != pytest.approx(roc_auc_score(y, grid), abs=1e-9)
+
+
+def test_train_pool_setting_decides_the_cap():
+    cpu = get_budget("cpu")
+    assert ViewMatch(budget=SMOKE).train_pairs_cap() == SMOKE.max_train_pairs
+    # at cpu it draws its epochs from every training pair (chosen on validation)
+    assert SETTINGS["cpu"].train_pool == "all" and ViewMatch(budget=cpu).train_pairs_cap() is None

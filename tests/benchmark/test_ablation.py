@@ -79,3 +79,4 @@ def test_perfect_reader_drop_is_the_share_of_positives_that_lost_their_drawing()
     assert np.isclose(bound["drop"], 0.5 * (1 - kept), atol=1e-6)
     only_positives = _pairs([r for r in rows if r[5] == 1])
     assert ablation.reader_bound(only_positives, only_positives) is None
+
