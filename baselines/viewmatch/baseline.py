@@ -132,6 +132,8 @@ class ViewMatch(Baseline):
         "epochs": "training epochs (default: the budget's)",
         "pairs_per_epoch": "training pairs per epoch (default: the budget's settings; "
                            "at most the split's pairs)",
+        "train_pool": "'budget': the budget caps the training pairs; 'all': epochs draw "
+                      "from every training pair (default: the budget's settings)",
     }
 
     def __init__(self, *, seed=0, budget=None, device="cpu", options=None):
@@ -146,6 +148,11 @@ class ViewMatch(Baseline):
             step = self.opts.get(opt)
             if step is not None and (not step.isdigit() or int(step) < 1):
                 raise ConfigError(f"{self.name}: {opt}={step!r}: expected an integer >= 1")
+        pool = self.opts.get("train_pool")
+        if pool is not None:
+            if pool not in ("budget", "all"):
+                raise ConfigError(f"{self.name}: train_pool={pool!r}: expected 'budget' or 'all'")
+            self.settings = replace(self.settings, train_pool=pool)
         self._splatter = None
 
     @property

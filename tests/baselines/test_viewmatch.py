@@ -132,7 +132,7 @@ def test_registered_and_options():
     cls = get_baseline("viewmatch")
     assert cls is ViewMatch and cls.trains
     assert set(cls.options) == {"checkpoint", "azimuth_step", "coarse_step", "epochs",
-                                "pairs_per_epoch"}
+                                "pairs_per_epoch", "train_pool"}
     assert set(SETTINGS) == {"smoke", "cpu", "full"}
     for opt in ("azimuth_step", "epochs", "pairs_per_epoch"):
         with pytest.raises(ConfigError, match=opt):
@@ -277,3 +277,9 @@ def test_train_pool_setting_decides_the_cap():
     assert ViewMatch(budget=SMOKE).train_pairs_cap() == SMOKE.max_train_pairs
     # at cpu it draws its epochs from every training pair (chosen on validation)
     assert SETTINGS["cpu"].train_pool == "all" and ViewMatch(budget=cpu).train_pairs_cap() is None
+    # the option brings back the budget's cap (how the reward models before it trained)
+    old = ViewMatch(budget=cpu, options={"train_pool": "budget", "pairs_per_epoch": "8000"})
+    assert old.train_pairs_cap() == cpu.max_train_pairs and old.pairs_per_epoch == 8000
+    assert old.config()["settings"]["train_pool"] == "budget"
+    with pytest.raises(ConfigError, match="train_pool"):
+        ViewMatch(budget=cpu, options={"train_pool": "some"})
