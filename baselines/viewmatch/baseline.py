@@ -90,7 +90,7 @@ SETTINGS: dict[str, Settings] = {
                       val_azimuth_step=12),
     # sized for <= 30 min on 2 shared cores (train pairs/s measured in the run's curves);
     # pool and pairs per epoch chosen on 2.3.0 validation (docs/benchmark.md, ViewMatch)
-    "cpu": Settings(width=12, train_azimuths=3, pairs_per_epoch=40000, train_pool="all"),
+    "cpu": Settings(width=12, train_azimuths=3, pairs_per_epoch=60000, train_pool="all"),
     "full": Settings(width=32, train_azimuths=8, val_pairs=1500, val_azimuth_step=2),
 }
 
