@@ -299,7 +299,9 @@ class ViewMatch(Baseline):
                     # lie on all 360 degrees, so a k-th-azimuth grid misses most drawings'
                     # own view by up to k/2 degrees (exhaustive val AUROC 0.936 where the
                     # grid alone gave 0.799, version 2.3.0)
-                    vs = self._score(val, 1, coarse=s.val_azimuth_step, label="val")
+                    vs = (self._score(val, 1, coarse=s.val_azimuth_step, label="val")
+                          if net.pooling == "max"  # the fine stage needs max pooling
+                          else self._score(val, s.val_azimuth_step, label="val"))
                     y_val = val.labels.astype(np.float64)
                     p = np.clip(vs, 1e-7, 1 - 1e-7)
                     curves["val_loss"].append(float(-np.mean(
@@ -378,8 +380,6 @@ class ViewMatch(Baseline):
         full = azim
         if coarse > 1 and not per_azimuth and net.pooling == "max":
             azim = full[::coarse]
-        elif coarse > 1 and not per_azimuth:  # no fine stage for a soft pooling
-            azim, coarse = full[::coarse], 1
         else:
             coarse = 1
         a = len(azim)
