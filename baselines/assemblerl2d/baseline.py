@@ -7,6 +7,7 @@ when the registry imports this module.
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -57,6 +58,13 @@ class AssembleRL2D(Baseline):
                       "'auto' (the cpu budget's default: on this dataset's train split, "
                       "cached by fingerprint), 'none', or a built dataset folder to "
                       "pretrain on (its train furniture must not be evaluated here)",
+        "epochs": "training epochs (default: the budget's)",
+        "pairs_per_epoch": "training pairs per epoch over all class models (default: the "
+                           "budget's settings; at most the training pairs)",
+        "val_pairs": "validation pairs scored after each epoch (default: the budget's "
+                     "settings)",
+        "train_pool": "'budget': the budget caps the training pairs; 'all': epochs draw "
+                      "from every training pair (default: the budget's settings)",
     }
 
     def __init__(self, *, seed=0, budget=None, device="cpu", options=None):
@@ -75,6 +83,22 @@ class AssembleRL2D(Baseline):
             raise ConfigError(
                 f"{self.name}: --checkpoint holds trained weights; "
                 "drop --resnet-weights/--point-weights")
+        for opt in ("epochs", "pairs_per_epoch", "val_pairs"):
+            v = self.opts.get(opt)
+            if v is not None and (not str(v).isdigit() or int(v) < 1):
+                raise ConfigError(f"{self.name}: {opt}={v!r}: expected an integer >= 1")
+        pool = self.opts.get("train_pool")
+        if pool is not None and pool not in ("budget", "all"):
+            raise ConfigError(f"{self.name}: train_pool={pool!r}: expected 'budget' or 'all'")
+        self.settings = _with_options(self.settings, self.opts)
+
+    @property
+    def epochs(self) -> int:
+        """Training epochs: the ``epochs`` option, else the budget's."""
+        return int(self.opts.get("epochs") or self.budget.epochs)
+
+    def train_pairs_cap(self) -> int | None:
+        return None if self.settings.train_pool == "all" else self.budget.max_train_pairs
 
     # ------------------------------------------------------------------ building
     def encoder_kwargs(self, settings: Settings) -> dict:
@@ -130,7 +154,7 @@ class AssembleRL2D(Baseline):
                 tr = train.take(self._mask(key, train.classes))
                 va = val.take(self._mask(key, val.classes)) if val is not None else None
                 c = T.train_model(
-                    net, tr, va, epochs=self.budget.epochs, pairs_per_epoch=share,
+                    net, tr, va, epochs=self.epochs, pairs_per_epoch=share,
                     settings=s, torch_seed=self.torch_seed, device=self.device,
                     label=f"{self.name} [{key}]")
                 te = train_eval.take(self._mask(key, train_eval.classes))
@@ -272,7 +296,7 @@ class AssembleRL2D(Baseline):
             "optimizer": "AdamW", "learning_rates": dict(LEARNING_RATES),
             "weight_decay": WEIGHT_DECAY,
             "schedule": "lr = (1 - (epoch - 1) / epochs) * lr0, per epoch",
-            "epochs": self.budget.epochs,
+            "epochs": self.epochs,
             "torch_seed": self.torch_seed,
             "transforms": (f"resize {round(s.image_size * 256 / 224)}, centre crop "
                            f"{s.image_size}, RandomAffine(scale=(0.5, 1), shear=10, fill=white, "
@@ -362,6 +386,15 @@ class AssembleRL2D(Baseline):
         from baselines import models
 
         return models.save_artifacts(self, out_dir, stem, record, write_model_card)
+
+
+def _with_options(settings: Settings, opts: dict) -> Settings:
+    """``settings`` with the options that override them (``pairs_per_epoch``,
+    ``val_pairs``, ``train_pool``)."""
+    over = {k: int(opts[k]) for k in ("pairs_per_epoch", "val_pairs") if opts.get(k)}
+    if opts.get("train_pool"):
+        over["train_pool"] = opts["train_pool"]
+    return replace(settings, **over) if over else settings
 
 
 @register_baseline("assemblerl2d")

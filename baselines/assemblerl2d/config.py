@@ -47,6 +47,9 @@ class Settings:
         overrides. Results are reproducible for a fixed thread count.
     eval_batch : int
         Batch size of feature extraction at inference.
+    train_pool : str
+        ``"budget"``: the budget caps the training pairs (``max_train_pairs``) and the
+        epochs draw from those; ``"all"``: the epochs draw from every training pair.
     """
 
     image_size: int
@@ -59,6 +62,7 @@ class Settings:
     pointnet2_k: int = 64
     threads: int | None = 1
     eval_batch: int = 64
+    train_pool: str = "budget"
 
     def to_dict(self) -> dict:
         d = asdict(self)

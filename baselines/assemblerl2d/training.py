@@ -234,6 +234,17 @@ def loss_accuracy(logits: torch.Tensor, labels: torch.Tensor) -> tuple[float, fl
     return float(loss), float(((logits >= 0).float() == labels).float().mean())
 
 
+def auroc_or_none(logits: torch.Tensor, labels: torch.Tensor) -> float | None:
+    """ROC AUC of ``logits`` against 0/1 ``labels`` (``None`` unless both labels occur)."""
+    y = labels.numpy()
+    if len(np.unique(y)) < 2:
+        return None
+    # lazy: scikit-learn is imported by the harness anyway; keep this module's imports light
+    from sklearn.metrics import roc_auc_score
+
+    return float(roc_auc_score(y, logits.numpy()))
+
+
 def per_class_accuracy(logits: torch.Tensor, inputs: Inputs) -> dict:
     right = ((logits >= 0).float() == inputs.labels).numpy()
     return {str(c): float(right[inputs.classes == c].mean())
@@ -260,7 +271,8 @@ def train_model(
     history : dict
         ``epoch``, ``lr_factor``, ``train_loss``, ``train_accuracy`` (running, over
         the epoch's augmented batches), ``val_loss``, ``val_accuracy`` (eval mode; lists
-        of ``None`` without validation pairs), ``train_pairs`` (per epoch),
+        of ``None`` without validation pairs), ``val_auroc`` (eval mode; ``None`` without
+        both labels among the validation pairs), ``train_pairs`` (per epoch),
         ``train_seconds`` (time in training steps), ``val_per_class``, ``train_per_class``.
     """
     opt = make_optimizer(
@@ -276,8 +288,8 @@ def train_model(
     loader = DataLoader(TensorDataset(torch.arange(n)), batch_size=settings.batch_size,
                         sampler=sampler, num_workers=0, generator=order)
     h: dict = {k: [] for k in ("epoch", "lr_factor", "train_loss", "train_accuracy",
-                               "val_loss", "val_accuracy", "train_pairs", "train_seconds",
-                               "train_per_class", "val_per_class")}
+                               "val_loss", "val_accuracy", "val_auroc", "train_pairs",
+                               "train_seconds", "train_per_class", "val_per_class")}
     for epoch in range(1, epochs + 1):
         factor = 1.0 - (epoch - 1) / epochs
         for g, lr0 in zip(opt.param_groups, base_lrs, strict=True):
@@ -318,16 +330,19 @@ def train_model(
             vl, va = loss_accuracy(lv, val.labels)
             h["val_loss"].append(vl)
             h["val_accuracy"].append(va)
+            h["val_auroc"].append(auroc_or_none(lv, val.labels))
             h["val_per_class"].append(per_class_accuracy(lv, val))
         else:
             h["val_loss"].append(None)
             h["val_accuracy"].append(None)
+            h["val_auroc"].append(None)
             h["val_per_class"].append({})
         if log:  # one line per epoch, also off a terminal: trainings take minutes
-            va = h["val_accuracy"][-1]
+            va, vr = h["val_accuracy"][-1], h["val_auroc"][-1]
             print(f"{label}: epoch {epoch}/{epochs}: train loss {h['train_loss'][-1]:.4f}, "
                   f"acc {h['train_accuracy'][-1]:.3f}; val acc "
-                  f"{'–' if va is None else f'{va:.3f}'}; {seen / max(t_train, 1e-9):.1f} "
+                  f"{'–' if va is None else f'{va:.3f}'}, AUROC "
+                  f"{'–' if vr is None else f'{vr:.3f}'}; {seen / max(t_train, 1e-9):.1f} "
                   "pairs/s", file=sys.stderr, flush=True)
     return h
 

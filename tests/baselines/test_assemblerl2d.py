@@ -39,7 +39,8 @@ def test_registered_variants():
         assert issubclass(cls, AssembleRL2D) and cls.trains
         assert (cls.encoder, cls.per_class) == (enc, per_class)
         assert set(cls.options) == {"checkpoint", "resnet_weights", "point_weights",
-                                    "pretrained"}
+                                    "pretrained", "epochs", "pairs_per_epoch", "val_pairs",
+                                    "train_pool"}
     assert torch_seed_of(0) == 8  # the thesis' seed
 
 
@@ -174,6 +175,27 @@ def test_options_are_checked(synthetic_root, tmp_path, capsys):
     code = main(["evaluate", "--data", str(synthetic_root), "--baselines", "assemblerl2d",
                  "--option", "resnet_weights", "--results", str(tmp_path)])
     assert code == 2 and "expected name=value" in capsys.readouterr().err
+
+
+def test_training_options_set_epochs_pairs_and_pool(synthetic_data):
+    cpu = get_budget("cpu")
+    m = get_baseline("assemblerl2d")(budget=cpu)
+    assert m.train_pairs_cap() == cpu.max_train_pairs and m.epochs == cpu.epochs
+    m = get_baseline("assemblerl2d")(budget=cpu, options={
+        "train_pool": "all", "epochs": "7", "pairs_per_epoch": "900", "val_pairs": "40"})
+    assert m.train_pairs_cap() is None and m.epochs == 7
+    assert (m.settings.pairs_per_epoch, m.settings.val_pairs) == (900, 40)
+    assert m.config()["settings"]["train_pool"] == "all" and m.config()["epochs"] == 7
+    for bad in ({"epochs": "0"}, {"pairs_per_epoch": "x"}, {"train_pool": "some"}):
+        with pytest.raises(ConfigError, match=next(iter(bad))):
+            get_baseline("assemblerl2d")(budget=cpu, options=bad)
+    # the options reach training: 2 epochs of 40 pairs, curves with a validation AUROC
+    task = get_task("conformity")
+    m = _model("assemblerl2d-all", epochs="2", pairs_per_epoch="40")
+    m.fit(task.pairs(synthetic_data, "train"))
+    c = m.training_report()["curves"]["all"]
+    assert c["epoch"] == [1, 2] and c["train_pairs"] == [40, 40]
+    assert len(c["val_auroc"]) == 2 and all(0 <= v <= 1 for v in c["val_auroc"])
 
 
 def test_training_updates_every_module_with_its_learning_rate(synthetic_data, monkeypatch):
