@@ -6,6 +6,7 @@ when the registry imports this module.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -17,11 +18,11 @@ from baselines.assemblerl2d.config import (
     CHECKPOINT_VERSION,
     FOCAL_ALPHA,
     FOCAL_GAMMA,
-    LEARNING_RATES,
     THESIS_FIGURES,
     WEIGHT_DECAY,
     Settings,
     encoder_kwargs,
+    learning_rates,
     peak_rss_mb,
     settings_for,
     threads_of,
@@ -65,6 +66,7 @@ class AssembleRL2D(Baseline):
                      "settings)",
         "train_pool": "'budget': the budget caps the training pairs; 'all': epochs draw "
                       "from every training pair (default: the budget's settings)",
+        "lr_scale": "factor on every learning rate (default 1: the thesis' 1e-4 / 1e-3 / 1e-4)",
     }
 
     def __init__(self, *, seed=0, budget=None, device="cpu", options=None):
@@ -87,6 +89,9 @@ class AssembleRL2D(Baseline):
             v = self.opts.get(opt)
             if v is not None and (not str(v).isdigit() or int(v) < 1):
                 raise ConfigError(f"{self.name}: {opt}={v!r}: expected an integer >= 1")
+        scale = self.opts.get("lr_scale")
+        if scale is not None and not _positive_float(scale):
+            raise ConfigError(f"{self.name}: lr_scale={scale!r}: expected a number > 0")
         pool = self.opts.get("train_pool")
         if pool is not None and pool not in ("budget", "all"):
             raise ConfigError(f"{self.name}: train_pool={pool!r}: expected 'budget' or 'all'")
@@ -293,7 +298,7 @@ class AssembleRL2D(Baseline):
             "per_class": self.per_class,
             "models": sorted(self.nets),
             "loss": f"sigmoid_focal_loss(alpha={FOCAL_ALPHA:g}, gamma={FOCAL_GAMMA:g})",
-            "optimizer": "AdamW", "learning_rates": dict(LEARNING_RATES),
+            "optimizer": "AdamW", "learning_rates": learning_rates(s),
             "weight_decay": WEIGHT_DECAY,
             "schedule": "lr = (1 - (epoch - 1) / epochs) * lr0, per epoch",
             "epochs": self.epochs,
@@ -388,12 +393,22 @@ class AssembleRL2D(Baseline):
         return models.save_artifacts(self, out_dir, stem, record, write_model_card)
 
 
+def _positive_float(text: str) -> bool:
+    try:
+        v = float(text)
+    except ValueError:
+        return False
+    return math.isfinite(v) and v > 0
+
+
 def _with_options(settings: Settings, opts: dict) -> Settings:
     """``settings`` with the options that override them (``pairs_per_epoch``,
-    ``val_pairs``, ``train_pool``)."""
+    ``val_pairs``, ``train_pool``, ``lr_scale``)."""
     over = {k: int(opts[k]) for k in ("pairs_per_epoch", "val_pairs") if opts.get(k)}
     if opts.get("train_pool"):
         over["train_pool"] = opts["train_pool"]
+    if opts.get("lr_scale"):
+        over["lr_scale"] = float(opts["lr_scale"])
     return replace(settings, **over) if over else settings
 
 

@@ -47,6 +47,8 @@ class Settings:
         overrides. Results are reproducible for a fixed thread count.
     eval_batch : int
         Batch size of feature extraction at inference.
+    lr_scale : float
+        Factor on every learning rate of :data:`LEARNING_RATES` (1: the thesis').
     train_pool : str
         ``"budget"``: the budget caps the training pairs (``max_train_pairs``) and the
         epochs draw from those; ``"all"``: the epochs draw from every training pair.
@@ -63,6 +65,7 @@ class Settings:
     threads: int | None = 1
     eval_batch: int = 64
     train_pool: str = "budget"
+    lr_scale: float = 1.0
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -83,6 +86,11 @@ SETTINGS: dict[str, Settings] = {
     "full": Settings(image_size=224, n_points=2048, pairs_per_epoch=None, batch_size=32,
                      val_pairs=None, threads=None),
 }
+
+
+def learning_rates(settings: Settings) -> dict[str, float]:
+    """The learning rate of each module under ``settings`` (the thesis' times ``lr_scale``)."""
+    return {k: v * settings.lr_scale for k, v in LEARNING_RATES.items()}
 
 
 def settings_for(budget_name: str) -> Settings:

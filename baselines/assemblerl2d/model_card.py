@@ -11,8 +11,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from baselines.assemblerl2d.config import (
-    LEARNING_RATES,
     THESIS_FIGURES,
+    learning_rates,
 )
 from builder.store import atomic_write_text
 
@@ -149,6 +149,10 @@ def write_model_card(path: str | Path, model: AssembleRL2D, record: dict,
     trained = model.trained_on or {}
     ds = record["dataset"]
     budget = (model.checkpoint_meta or {}).get("budget") or record["budget"]
+    curves = (model.report or {}).get("curves") or {}
+    # the epochs trained (the ``epochs`` option may differ from the budget's)
+    epochs = len(next(iter(curves.values()))["epoch"]) if curves else budget["epochs"]
+    rates = learning_rates(s)
     values = {
         "name": model.name,
         "description": model.description,
@@ -164,15 +168,15 @@ def write_model_card(path: str | Path, model: AssembleRL2D, record: dict,
         "train_dataset": (trained.get("dataset") or {}).get("version", ds["version"]),
         "task": record["task"], "split": record["split"],
         "n_test_pairs": str(record["metrics"]["n"]),
-        "budget": budget["name"], "epochs": str(budget["epochs"]),
+        "budget": budget["name"], "epochs": str(epochs),
         "image_size": str(s.image_size), "resize": str(round(s.image_size * 256 / 224)),
         "n_points": str(s.n_points),
         "pairs_per_epoch": "all" if s.pairs_per_epoch is None else str(s.pairs_per_epoch),
         "batch_size": str(s.batch_size),
         "val_pairs": "all" if s.val_pairs is None else str(s.val_pairs),
-        "lr_resnet": f"{LEARNING_RATES['resnet18']:g}",
-        "lr_points": f"{LEARNING_RATES['points']:g}",
-        "lr_mlp": f"{LEARNING_RATES['mlp']:g}",
+        "lr_resnet": f"{rates['resnet18']:g}",
+        "lr_points": f"{rates['points']:g}",
+        "lr_mlp": f"{rates['mlp']:g}",
         "torch_seed": str(model.torch_seed), "seed": str(model.seed),
         "device": rep.get("device", record["budget"]["device"]),
         "threads": str(rep.get("threads", "–")),

@@ -24,9 +24,9 @@ from baselines import models
 from baselines.assemblerl2d.config import (
     FOCAL_ALPHA,
     FOCAL_GAMMA,
-    LEARNING_RATES,
     WEIGHT_DECAY,
     Settings,
+    learning_rates,
     sub_seed,
 )
 from benchmark.data import PairSet
@@ -276,8 +276,7 @@ def train_model(
         ``train_seconds`` (time in training steps), ``val_per_class``, ``train_per_class``.
     """
     opt = make_optimizer(
-        net.param_groups(LEARNING_RATES["resnet18"], LEARNING_RATES["points"],
-                         LEARNING_RATES["mlp"]))
+        net.param_groups(*(learning_rates(settings)[k] for k in ("resnet18", "points", "mlp"))))
     base_lrs = [g["lr"] for g in opt.param_groups]
     order = torch.Generator().manual_seed(sub_seed(torch_seed, label, "order"))
     aug = torch.Generator().manual_seed(sub_seed(torch_seed, label, "augment"))

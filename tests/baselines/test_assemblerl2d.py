@@ -40,7 +40,7 @@ def test_registered_variants():
         assert (cls.encoder, cls.per_class) == (enc, per_class)
         assert set(cls.options) == {"checkpoint", "resnet_weights", "point_weights",
                                     "pretrained", "epochs", "pairs_per_epoch", "val_pairs",
-                                    "train_pool"}
+                                    "train_pool", "lr_scale"}
     assert torch_seed_of(0) == 8  # the thesis' seed
 
 
@@ -177,7 +177,7 @@ def test_options_are_checked(synthetic_root, tmp_path, capsys):
     assert code == 2 and "expected name=value" in capsys.readouterr().err
 
 
-def test_training_options_set_epochs_pairs_and_pool(synthetic_data):
+def test_training_options_set_epochs_pairs_and_pool(synthetic_data, monkeypatch):
     cpu = get_budget("cpu")
     m = get_baseline("assemblerl2d")(budget=cpu)
     assert m.train_pairs_cap() == cpu.max_train_pairs and m.epochs == cpu.epochs
@@ -186,7 +186,12 @@ def test_training_options_set_epochs_pairs_and_pool(synthetic_data):
     assert m.train_pairs_cap() is None and m.epochs == 7
     assert (m.settings.pairs_per_epoch, m.settings.val_pairs) == (900, 40)
     assert m.config()["settings"]["train_pool"] == "all" and m.config()["epochs"] == 7
-    for bad in ({"epochs": "0"}, {"pairs_per_epoch": "x"}, {"train_pool": "some"}):
+    assert m.config()["learning_rates"] == {"resnet18": 1e-4, "points": 1e-3, "mlp": 1e-4}
+    fast = get_baseline("assemblerl2d")(budget=cpu, options={"lr_scale": "2.5"})
+    assert fast.config()["learning_rates"] == pytest.approx(
+        {"resnet18": 2.5e-4, "points": 2.5e-3, "mlp": 2.5e-4})
+    for bad in ({"epochs": "0"}, {"pairs_per_epoch": "x"}, {"train_pool": "some"},
+                {"lr_scale": "0"}, {"lr_scale": "nan"}, {"lr_scale": "fast"}):
         with pytest.raises(ConfigError, match=next(iter(bad))):
             get_baseline("assemblerl2d")(budget=cpu, options=bad)
     # the options reach training: 2 epochs of 40 pairs, curves with a validation AUROC
@@ -196,6 +201,13 @@ def test_training_options_set_epochs_pairs_and_pool(synthetic_data):
     c = m.training_report()["curves"]["all"]
     assert c["epoch"] == [1, 2] and c["train_pairs"] == [40, 40]
     assert len(c["val_auroc"]) == 2 and all(0 <= v <= 1 for v in c["val_auroc"])
+    # the optimizer runs at the scaled rates
+    seen = []
+    real = training.make_optimizer
+    monkeypatch.setattr(training, "make_optimizer",
+                        lambda groups: seen.append([g["lr"] for g in groups]) or real(groups))
+    _model("assemblerl2d-all", lr_scale="2").fit(task.pairs(synthetic_data, "train"))
+    assert sorted(seen[0]) == pytest.approx([2e-4, 2e-4, 2e-3])
 
 
 def test_training_updates_every_module_with_its_learning_rate(synthetic_data, monkeypatch):
