@@ -239,7 +239,7 @@ def auroc_or_none(logits: torch.Tensor, labels: torch.Tensor) -> float | None:
     y = labels.numpy()
     if len(np.unique(y)) < 2:
         return None
-    # lazy: scikit-learn is imported by the harness anyway; keep this module's imports light
+    # lazy: only the validation curve needs scikit-learn here
     from sklearn.metrics import roc_auc_score
 
     return float(roc_auc_score(y, logits.numpy()))
@@ -275,8 +275,8 @@ def train_model(
         both labels among the validation pairs), ``train_pairs`` (per epoch),
         ``train_seconds`` (time in training steps), ``val_per_class``, ``train_per_class``.
     """
-    opt = make_optimizer(
-        net.param_groups(*(learning_rates(settings)[k] for k in ("resnet18", "points", "mlp"))))
+    rates = learning_rates(settings)
+    opt = make_optimizer(net.param_groups(rates["resnet18"], rates["points"], rates["mlp"]))
     base_lrs = [g["lr"] for g in opt.param_groups]
     order = torch.Generator().manual_seed(sub_seed(torch_seed, label, "order"))
     aug = torch.Generator().manual_seed(sub_seed(torch_seed, label, "augment"))
