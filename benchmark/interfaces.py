@@ -106,6 +106,20 @@ class Baseline(abc.ABC):
         #: The option values given (names declared in :attr:`options`).
         self.opts: dict[str, str] = dict(options or {})
 
+    def check_int_options(self, *names: str) -> None:
+        """Refuse any option of ``names`` that is given but not an integer >= 1."""
+        for name in names:
+            v = self.opts.get(name)
+            if v is not None and (not str(v).isdigit() or int(v) < 1):
+                raise ConfigError(f"{self.name}: {name}={v!r}: expected an integer >= 1")
+
+    def check_choice_option(self, name: str, choices: tuple[str, ...]) -> None:
+        """Refuse option ``name`` if it is given but not one of ``choices``."""
+        v = self.opts.get(name)
+        if v is not None and v not in choices:
+            raise ConfigError(
+                f"{self.name}: {name}={v!r}: expected {' or '.join(map(repr, choices))}")
+
     def train_pairs_cap(self) -> int | None:
         """How many training pairs the runner gives :meth:`fit` (a deterministic stratified
         sample; ``None``: all): the budget's ``max_train_pairs``. The cap bounds a

@@ -85,16 +85,11 @@ class AssembleRL2D(Baseline):
             raise ConfigError(
                 f"{self.name}: --checkpoint holds trained weights; "
                 "drop --resnet-weights/--point-weights")
-        for opt in ("epochs", "pairs_per_epoch", "val_pairs"):
-            v = self.opts.get(opt)
-            if v is not None and (not str(v).isdigit() or int(v) < 1):
-                raise ConfigError(f"{self.name}: {opt}={v!r}: expected an integer >= 1")
+        self.check_int_options("epochs", "pairs_per_epoch", "val_pairs")
+        self.check_choice_option("train_pool", ("budget", "all"))
         scale = self.opts.get("lr_scale")
         if scale is not None and not _positive_float(scale):
             raise ConfigError(f"{self.name}: lr_scale={scale!r}: expected a number > 0")
-        pool = self.opts.get("train_pool")
-        if pool is not None and pool not in ("budget", "all"):
-            raise ConfigError(f"{self.name}: train_pool={pool!r}: expected 'budget' or 'all'")
         self.settings = _with_options(self.settings, self.opts)
 
     @property

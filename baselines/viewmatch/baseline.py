@@ -144,15 +144,10 @@ class ViewMatch(Baseline):
         self.report: dict | None = None
         self.trained_on: dict | None = None
         self.checkpoint_meta: dict | None = None
-        for opt in ("azimuth_step", "coarse_step", "epochs", "pairs_per_epoch"):
-            step = self.opts.get(opt)
-            if step is not None and (not step.isdigit() or int(step) < 1):
-                raise ConfigError(f"{self.name}: {opt}={step!r}: expected an integer >= 1")
-        pool = self.opts.get("train_pool")
-        if pool is not None:
-            if pool not in ("budget", "all"):
-                raise ConfigError(f"{self.name}: train_pool={pool!r}: expected 'budget' or 'all'")
-            self.settings = replace(self.settings, train_pool=pool)
+        self.check_int_options("azimuth_step", "coarse_step", "epochs", "pairs_per_epoch")
+        self.check_choice_option("train_pool", ("budget", "all"))
+        if self.opts.get("train_pool") is not None:
+            self.settings = replace(self.settings, train_pool=self.opts["train_pool"])
         self._splatter = None
 
     @property

@@ -73,3 +73,20 @@ def test_decorator_and_resolve():
     assert reg.resolve(None) == ["a-two", "b-one"]
     assert reg.resolve("b-one, a-two,b-one") == ["b-one", "a-two"]
     assert "a-two" in reg and len(reg) == 2
+
+
+def test_option_checks_name_the_baseline_option_and_value():
+    class _Opts(_Dummy):
+        name = "opts"
+        options = {"steps": "", "pool": ""}
+
+    ok = _Opts(options={"steps": "3", "pool": "all"})
+    ok.check_int_options("steps")
+    ok.check_choice_option("pool", ("budget", "all"))
+    _Opts().check_int_options("steps")  # an option not given is not checked
+    for bad in ("0", "-1", "2.5", "x"):
+        msg = rf"opts: steps='{bad}': expected an integer >= 1"
+        with pytest.raises(Assembly2DError, match=msg):
+            _Opts(options={"steps": bad}).check_int_options("steps")
+    with pytest.raises(Assembly2DError, match="opts: pool='some': expected 'budget' or 'all'"):
+        _Opts(options={"pool": "some"}).check_choice_option("pool", ("budget", "all"))
