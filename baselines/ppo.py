@@ -10,9 +10,10 @@ environment observes the graph only (``observe=("graph",)``): within one furnitu
 the drawing is constant, and the graph holds every placed part's pose.
 
 Like AssembleRL it trains on the furniture it is evaluated on (the action list is the
-furniture's own). Training steps per budget: :data:`TIMESTEPS`; evaluation is
-deterministic (the most likely valid action). Training shows SB3's progress bar (tqdm +
-rich); the trained policy is saved with ``model.save`` (:meth:`_PPO.save`, the harness
+furniture's own). Training steps per budget: :data:`TIMESTEPS` (option ``timesteps``
+overrides it, option ``ent_coef`` the entropy bonus); evaluation is deterministic (the
+most likely valid action). Training shows SB3's progress bar (tqdm + rich); the trained
+policy is saved with ``model.save`` (:meth:`_PPO.save`, the harness
 writes ``<results>/models/<task>__<policy>__seed<k>/<furniture>.zip``) and reloaded
 instead of training with ``--checkpoint`` (:meth:`_PPO.load`, ``MaskablePPO.load``).
 """
@@ -62,7 +63,24 @@ class _PPO(Policy):
     #: SB3's training progress bar (tqdm.rich, on standard error)
     progress_bar = True
     options = {"checkpoint": "a saved policy (.zip), or a folder of <furniture>.zip: "
-                             "load instead of training"}
+                             "load instead of training",
+               "timesteps": "environment steps of training (default: the budget's, "
+                            "TIMESTEPS)",
+               "ent_coef": "entropy bonus coefficient (default 0.01)"}
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.check_int_options("timesteps")
+        ent = self.check_float_option("ent_coef")
+        if ent is not None:
+            self.ent_coef = ent  # the instance's, over the class default
+
+    @property
+    def timesteps(self) -> int:
+        """Environment steps of training: the ``timesteps`` option, else the budget's."""
+        if "timesteps" in self.opts:
+            return int(self.opts["timesteps"])
+        return TIMESTEPS.get(self.budget.name, TIMESTEPS["cpu"])
 
     def fit(self, make_env) -> None:
         # lazy: torch is heavy; only code that builds a model imports it
@@ -84,7 +102,7 @@ class _PPO(Policy):
         # lazy: optional extra 'rl'
         from baselines._graph import GraphExtractor
 
-        steps = TIMESTEPS[self.budget.name] if self.budget.name in TIMESTEPS else TIMESTEPS["cpu"]
+        steps = self.timesteps
         env = make_env()
         vec = DummyVecEnv([lambda: Monitor(env)])
         outcomes: list[tuple[bool, int]] = []
@@ -185,7 +203,7 @@ class _PPO(Policy):
             "net_arch": {"pi": [128], "vf": [128]},
             "n_steps": self.n_steps, "batch_size": self.batch_size, "n_epochs": self.n_epochs,
             "learning_rate": self.learning_rate, "gamma": self.gamma, "ent_coef": self.ent_coef,
-            "timesteps": TIMESTEPS,
+            "timesteps": self.timesteps,
             "training": getattr(self, "training", None),
         }
 

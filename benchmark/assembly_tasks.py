@@ -238,6 +238,7 @@ def run_one(
     on_furniture=None,
     checkpoint: str | Path | None = None,
     reward_training: dict | None = None,
+    options: dict[str, str] | None = None,
 ) -> dict:
     """Run a policy on an assembly task, score it, write the result.
 
@@ -263,6 +264,9 @@ def run_one(
     reward_training : dict, optional
         What :func:`train_reward` returned for the ``learned2d`` checkpoint used (kept
         in the result's ``baseline_config.reward_training``).
+    options : dict of str, optional
+        Option values; those the policy declares (but ``checkpoint``, which is the
+        ``checkpoint`` argument) go to its constructor.
 
     Returns
     -------
@@ -293,12 +297,14 @@ def run_one(
     if cls.reward == "learned2d":
         rkw.setdefault("device", device)
         rkw.setdefault("seed", seed)
+    policy_options = {k: v for k, v in (options or {}).items()
+                      if k in getattr(cls, "options", {}) and k != "checkpoint"}
     rows: list[dict] = []
     step_s: list[float] = []
     configs = {}
     reward_config = None
     for f in loaded:
-        policy = cls(seed=seed, budget=budget, device=device)
+        policy = cls(seed=seed, budget=budget, device=device, options=policy_options)
 
         def make(_f=f, _policy=policy, **overrides):
             kw = {"reward": _policy.reward, "reward_kwargs": rkw, **env_kwargs,

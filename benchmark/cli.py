@@ -307,7 +307,8 @@ def _evaluate_assembly(args, tasks, policies, seeds, budget, device, results_dir
                     t, p, s, budget, device, assets=args.assets, furniture=furniture,
                     reward_kwargs=rkw, episodes=args.episodes,
                     results_dir=results_dir, record_dir=args.record, on_furniture=each,
-                    checkpoint=checkpoint(p), reward_training=reward_training)
+                    checkpoint=checkpoint(p), reward_training=reward_training,
+                    options=options)
                 m = rec["metrics"]
                 console.print(
                     f"  {t} / {p} / seed {s}: success {_fmt(m['success_rate'])}, correct "

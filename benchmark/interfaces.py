@@ -58,8 +58,59 @@ if TYPE_CHECKING:
 PAIR_COLUMNS = [f.name for f in schema.PAIRS]
 
 
+# ---------------------------------------------------------------------- options
+class Options:
+    """Declared string options of a baseline or policy (``--option name=value``).
+
+    A subclass lists the names it takes in :attr:`options` (name -> one line of help);
+    :meth:`_take_options` refuses any other name, and the ``check_*`` methods refuse a
+    value of the wrong form, each with one line naming the option.
+    """
+
+    name: ClassVar[str] = ""
+    options: ClassVar[dict[str, str]] = {}
+
+    def _take_options(self, options: dict[str, str] | None) -> None:
+        unknown = sorted(set(options or {}) - set(type(self).options))
+        if unknown:
+            known = ", ".join(sorted(type(self).options)) or "none"
+            raise ConfigError(
+                f"baseline {self.name!r} takes no option {', '.join(map(repr, unknown))} "
+                f"(it takes: {known})"
+            )
+        #: The option values given (names declared in :attr:`options`).
+        self.opts: dict[str, str] = dict(options or {})
+
+    def check_int_options(self, *names: str) -> None:
+        """Refuse any option of ``names`` that is given but not an integer >= 1."""
+        for name in names:
+            v = self.opts.get(name)
+            if v is not None and (not str(v).isdigit() or int(v) < 1):
+                raise ConfigError(f"{self.name}: {name}={v!r}: expected an integer >= 1")
+
+    def check_float_option(self, name: str, low: float = 0.0) -> float | None:
+        """Option ``name`` as a float ``>= low`` (``None`` when not given); refuses others."""
+        v = self.opts.get(name)
+        if v is None:
+            return None
+        try:
+            x = float(v)
+        except ValueError:
+            x = float("nan")
+        if not (x >= low and x < float("inf")):
+            raise ConfigError(f"{self.name}: {name}={v!r}: expected a number >= {low:g}")
+        return x
+
+    def check_choice_option(self, name: str, choices: tuple[str, ...]) -> None:
+        """Refuse option ``name`` if it is given but not one of ``choices``."""
+        v = self.opts.get(name)
+        if v is not None and v not in choices:
+            raise ConfigError(
+                f"{self.name}: {name}={v!r}: expected {' or '.join(map(repr, choices))}")
+
+
 # ---------------------------------------------------------------------- baselines
-class Baseline(abc.ABC):
+class Baseline(Options, abc.ABC):
     """A conformity scorer: (drawing, point cloud) -> score in [0, 1].
 
     Attributes
@@ -96,29 +147,7 @@ class Baseline(abc.ABC):
         self.seed = int(seed)
         self.budget = budget if budget is not None else get_budget("cpu")
         self.device = device
-        unknown = sorted(set(options or {}) - set(type(self).options))
-        if unknown:
-            known = ", ".join(sorted(type(self).options)) or "none"
-            raise ConfigError(
-                f"baseline {self.name!r} takes no option {', '.join(map(repr, unknown))} "
-                f"(it takes: {known})"
-            )
-        #: The option values given (names declared in :attr:`options`).
-        self.opts: dict[str, str] = dict(options or {})
-
-    def check_int_options(self, *names: str) -> None:
-        """Refuse any option of ``names`` that is given but not an integer >= 1."""
-        for name in names:
-            v = self.opts.get(name)
-            if v is not None and (not str(v).isdigit() or int(v) < 1):
-                raise ConfigError(f"{self.name}: {name}={v!r}: expected an integer >= 1")
-
-    def check_choice_option(self, name: str, choices: tuple[str, ...]) -> None:
-        """Refuse option ``name`` if it is given but not one of ``choices``."""
-        v = self.opts.get(name)
-        if v is not None and v not in choices:
-            raise ConfigError(
-                f"{self.name}: {name}={v!r}: expected {' or '.join(map(repr, choices))}")
+        self._take_options(options)
 
     def train_pairs_cap(self) -> int | None:
         """How many training pairs the runner gives :meth:`fit` (a deterministic stratified
@@ -166,7 +195,7 @@ class Baseline(abc.ABC):
         return f"<baseline {self.name} seed={self.seed}>"
 
 
-class Policy(abc.ABC):
+class Policy(Options, abc.ABC):
     """An assembly policy: picks attach actions in :class:`benchmark.envs.AssembleEnv`.
 
     Registered like a conformity baseline (same registry, same decorator); the
@@ -189,6 +218,9 @@ class Policy(abc.ABC):
         on or searches with); success is judged geometrically whatever it is.
     observe : tuple of str
         What the policy looks at (see :class:`benchmark.envs.AssembleEnv`).
+    options : dict
+        Option names it takes -> one line of help, as a :class:`Baseline`'s
+        (``evaluate --option``; ``checkpoint`` is given to :meth:`load` instead).
     """
 
     name: ClassVar[str] = ""
@@ -199,10 +231,12 @@ class Policy(abc.ABC):
     #: Observation keys the policy reads (``AssembleEnv(observe=...)``): fewer is faster.
     observe: ClassVar[tuple[str, ...]] = ("graph", "points", "goal")
 
-    def __init__(self, *, seed: int = 0, budget: Budget | None = None, device: str = "cpu"):
+    def __init__(self, *, seed: int = 0, budget: Budget | None = None, device: str = "cpu",
+                 options: dict[str, str] | None = None):
         self.seed = int(seed)
         self.budget = budget if budget is not None else get_budget("cpu")
         self.device = device
+        self._take_options(options)
 
     def fit(self, make_env: Callable[..., AssembleEnv]) -> None:  # noqa: B027 - optional hook
         """Train on one furniture; ``make_env(**overrides)`` builds a fresh environment."""
