@@ -64,6 +64,7 @@ class Splatter:
         self.focal = cam.focal * scale
         self.centre = cam.size / 2.0 * scale
         self._memo: dict[int, tuple[torch.Tensor, torch.Tensor]] = {}
+        self._aranges: dict[tuple[int, str], torch.Tensor] = {}
 
     def _camera(self, azimuth: int) -> tuple[torch.Tensor, torch.Tensor]:
         got = self._memo.get(int(azimuth))
@@ -122,15 +123,29 @@ class Splatter:
         # low one), so each pixel's minimum key is its nearest, lowest-index point
         bits = z.view(torch.int32)
         bits = torch.where(bits < 0, bits ^ 0x7FFFFFFF, bits)
-        key = (bits.long() << 32) | torch.arange(b * k * n, device=dev)
+        key = (bits.long() << 32) | self._arange(b * k * n, dev)
         best = torch.full((size,), _NO_POINT, dtype=torch.long, device=dev).scatter_reduce_(
             0, pix, key, reduce="amin", include_self=True)
+        # index_select / index_copy_ rather than advanced indexing: the same values, and
+        # about a fifth of a call's time less on CPU (the environment's reward splats often)
         hit = torch.nonzero(best != _NO_POINT).reshape(-1)
-        won = best[hit] & 0xFFFFFFFF  # (m,) index of each covered pixel's point
+        won = best.index_select(0, hit) & 0xFFFFFFFF  # (m,) index of each covered pixel's point
         view = won // n  # its (cloud, azimuth) tile; only the winners' normals are turned
-        nrm = normals.reshape(b * n, 3)[(view // k) * n + won % n]
+        nrm = normals.reshape(b * n, 3).index_select(0, (view // k) * n + won % n)
         out = torch.zeros((SPLAT_CHANNELS, size), device=dev)
-        out[0, hit] = 1.0
-        out[1, hit] = (z[won] - camera.DISTANCE) / camera.BOUND_RADIUS
-        out[2:, hit] = torch.einsum("mj,mij->im", nrm, rot.reshape(b * k, 3, 3)[view])
+        out[0].index_fill_(0, hit, 1.0)
+        out[1].index_copy_(
+            0, hit, (z.index_select(0, won) - camera.DISTANCE) / camera.BOUND_RADIUS)
+        turn = rot.reshape(b * k, 3, 3).index_select(0, view)
+        out[2:].index_copy_(1, hit, torch.einsum("mj,mij->im", nrm, turn))
         return out.reshape(SPLAT_CHANNELS, b, k, r, r).permute(1, 2, 0, 3, 4).contiguous()
+
+    def _arange(self, m: int, dev) -> torch.Tensor:
+        """``torch.arange(m)`` on ``dev``, memoized (the point indices of a splat call)."""
+        key = (m, str(dev))
+        got = self._aranges.get(key)
+        if got is None:
+            if len(self._aranges) >= 16:
+                self._aranges.clear()
+            got = self._aranges[key] = torch.arange(m, device=dev)
+        return got
