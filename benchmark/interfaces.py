@@ -149,6 +149,12 @@ class Baseline(Options, abc.ABC):
         self.device = device
         self._take_options(options)
 
+    @property
+    def epochs(self) -> int:
+        """Training epochs: the ``epochs`` option (for a baseline that declares it), else
+        the budget's."""
+        return int(self.opts.get("epochs") or self.budget.epochs)
+
     def train_pairs_cap(self) -> int | None:
         """How many training pairs the runner gives :meth:`fit` (a deterministic stratified
         sample; ``None``: all): the budget's ``max_train_pairs``. The cap bounds a

@@ -92,11 +92,6 @@ class AssembleRL2D(Baseline):
             raise ConfigError(f"{self.name}: lr_scale={scale!r}: expected a number > 0")
         self.settings = _with_options(self.settings, self.opts)
 
-    @property
-    def epochs(self) -> int:
-        """Training epochs: the ``epochs`` option, else the budget's."""
-        return int(self.opts.get("epochs") or self.budget.epochs)
-
     def train_pairs_cap(self) -> int | None:
         return None if self.settings.train_pool == "all" else self.budget.max_train_pairs
 

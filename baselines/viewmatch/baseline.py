@@ -151,11 +151,6 @@ class ViewMatch(Baseline):
         self._splatter = None
 
     @property
-    def epochs(self) -> int:
-        """Training epochs: the ``epochs`` option, else the budget's."""
-        return int(self.opts.get("epochs") or self.budget.epochs)
-
-    @property
     def pairs_per_epoch(self) -> int | None:
         """Training pairs per epoch: the ``pairs_per_epoch`` option, else the settings'
         (``None``: all)."""

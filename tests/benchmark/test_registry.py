@@ -90,3 +90,20 @@ def test_option_checks_name_the_baseline_option_and_value():
             _Opts(options={"steps": bad}).check_int_options("steps")
     with pytest.raises(Assembly2DError, match="opts: pool='some': expected 'budget' or 'all'"):
         _Opts(options={"pool": "some"}).check_choice_option("pool", ("budget", "all"))
+
+
+def test_float_option_and_epochs_come_from_options_or_the_budget():
+    from benchmark.budget import get_budget
+
+    class _Opts(_Dummy):
+        name = "opts"
+        options = {"rate": "", "epochs": ""}
+
+    assert _Opts(options={"rate": "0.25"}).check_float_option("rate") == 0.25
+    assert _Opts().check_float_option("rate") is None
+    for bad in ("-0.5", "nan", "inf", "x", ""):
+        with pytest.raises(Assembly2DError, match=rf"opts: rate='{bad}': expected a number >= 0"):
+            _Opts(options={"rate": bad}).check_float_option("rate")
+    cpu = get_budget("cpu")
+    assert _Opts(budget=cpu).epochs == cpu.epochs
+    assert _Opts(budget=cpu, options={"epochs": "7"}).epochs == 7 != cpu.epochs
