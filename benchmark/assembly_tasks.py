@@ -304,7 +304,10 @@ def run_one(
     configs = {}
     reward_config = None
     for f in loaded:
-        policy = cls(seed=seed, budget=budget, device=device, options=policy_options)
+        # options only when given, as the conformity runner does: a plugin policy whose
+        # constructor predates them keeps working
+        policy = cls(seed=seed, budget=budget, device=device,
+                     **({"options": policy_options} if policy_options else {}))
 
         def make(_f=f, _policy=policy, **overrides):
             kw = {"reward": _policy.reward, "reward_kwargs": rkw, **env_kwargs,

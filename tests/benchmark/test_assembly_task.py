@@ -8,11 +8,13 @@ import json
 import os
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from benchmark import assembly_tasks, leaderboard
 from benchmark.budget import get_budget
 from benchmark.cli import main
+from benchmark.interfaces import Policy
 from benchmark.results import load_results, validate
 
 SHARED = Path(__file__).resolve().parents[2] / ".." / "shared" / "assets" / "ikea-furniture"
@@ -219,3 +221,21 @@ def test_ppo_options_set_training_steps_and_entropy(tmp_path, capsys):
         err = capsys.readouterr().err.strip().splitlines()[-1]
         assert code == 2 and err.startswith(f"error: ppo-oracle3d: {bad.split('=')[0]}="), err
     assert not (tmp_path / "bad").exists()
+
+
+def test_a_policy_whose_constructor_takes_no_options_still_runs(monkeypatch):
+    """Options reach a policy only when given: a plugin written before them keeps working."""
+    class Old(Policy):
+        name = "old-policy"
+
+        def __init__(self, *, seed=0, budget=None, device="cpu"):
+            super().__init__(seed=seed, budget=budget, device=device)
+
+        def act(self, env, obs, info):
+            return int(np.flatnonzero(info["action_mask"])[0])
+
+    monkeypatch.setattr(assembly_tasks, "get_baseline", lambda name: Old)
+    rec = assembly_tasks.run_one("assembly-thesis", "old-policy", 0, SMOKE, "cpu",
+                                 assets=ASSETS, furniture=["chair_bernhard_0146"], episodes=1,
+                                 results_dir=None, options={"ent_coef": "0.05"})
+    assert len(rec["episodes"]) == 1
