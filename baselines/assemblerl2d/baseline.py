@@ -6,7 +6,6 @@ when the registry imports this module.
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -87,9 +86,7 @@ class AssembleRL2D(Baseline):
                 "drop --resnet-weights/--point-weights")
         self.check_int_options("epochs", "pairs_per_epoch", "val_pairs")
         self.check_choice_option("train_pool", ("budget", "all"))
-        scale = self.opts.get("lr_scale")
-        if scale is not None and not _positive_float(scale):
-            raise ConfigError(f"{self.name}: lr_scale={scale!r}: expected a number > 0")
+        self.check_float_option("lr_scale", 0.0, strict=True)
         self.settings = _with_options(self.settings, self.opts)
 
     def train_pairs_cap(self) -> int | None:
@@ -381,14 +378,6 @@ class AssembleRL2D(Baseline):
         from baselines import models
 
         return models.save_artifacts(self, out_dir, stem, record, write_model_card)
-
-
-def _positive_float(text: str) -> bool:
-    try:
-        v = float(text)
-    except ValueError:
-        return False
-    return math.isfinite(v) and v > 0
 
 
 def _with_options(settings: Settings, opts: dict) -> Settings:

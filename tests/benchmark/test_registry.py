@@ -104,6 +104,9 @@ def test_float_option_and_epochs_come_from_options_or_the_budget():
     for bad in ("-0.5", "nan", "inf", "x", ""):
         with pytest.raises(Assembly2DError, match=rf"opts: rate='{bad}': expected a number >= 0"):
             _Opts(options={"rate": bad}).check_float_option("rate")
+    assert _Opts(options={"rate": "0"}).check_float_option("rate") == 0.0
+    with pytest.raises(Assembly2DError, match=r"opts: rate='0': expected a number > 0"):
+        _Opts(options={"rate": "0"}).check_float_option("rate", strict=True)
     cpu = get_budget("cpu")
     assert _Opts(budget=cpu).epochs == cpu.epochs
     assert _Opts(budget=cpu, options={"epochs": "7"}).epochs == 7 != cpu.epochs
