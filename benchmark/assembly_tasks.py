@@ -46,7 +46,7 @@ import numpy as np
 
 from benchmark import results
 from benchmark.budget import Budget
-from benchmark.interfaces import AssemblyTask, Policy
+from benchmark.interfaces import AssemblyTask, Policy, option_kwargs
 from benchmark.metrics import ASSEMBLY_METRICS, cluster_bootstrap_weights
 from benchmark.registry import get_baseline, get_task, register_task
 from builder import assets as assets_mod
@@ -297,17 +297,14 @@ def run_one(
     if cls.reward == "learned2d":
         rkw.setdefault("device", device)
         rkw.setdefault("seed", seed)
-    policy_options = {k: v for k, v in (options or {}).items()
-                      if k in getattr(cls, "options", {}) and k != "checkpoint"}
+    # checkpoint is load()'s, not the constructor's
+    policy_kwargs = option_kwargs(cls, options, exclude=("checkpoint",))
     rows: list[dict] = []
     step_s: list[float] = []
     configs = {}
     reward_config = None
     for f in loaded:
-        # options only when given, as the conformity runner does: a plugin policy whose
-        # constructor predates them keeps working
-        policy = cls(seed=seed, budget=budget, device=device,
-                     **({"options": policy_options} if policy_options else {}))
+        policy = cls(seed=seed, budget=budget, device=device, **policy_kwargs)
 
         def make(_f=f, _policy=policy, **overrides):
             kw = {"reward": _policy.reward, "reward_kwargs": rkw, **env_kwargs,

@@ -112,6 +112,15 @@ class Options:
                 f"{self.name}: {name}={v!r}: expected {' or '.join(map(repr, choices))}")
 
 
+def option_kwargs(cls, values: dict[str, str] | None, *, exclude: tuple[str, ...] = ()) -> dict:
+    """Constructor keywords of ``cls`` for option ``values``: ``{"options": {...}}`` with
+    the names ``cls`` declares (but ``exclude``), or ``{}`` when none is given, so that a
+    plugin whose constructor predates options keeps working."""
+    declared = getattr(cls, "options", None) or {}
+    mine = {k: v for k, v in (values or {}).items() if k in declared and k not in exclude}
+    return {"options": mine} if mine else {}
+
+
 # ---------------------------------------------------------------------- baselines
 class Baseline(Options, abc.ABC):
     """A conformity scorer: (drawing, point cloud) -> score in [0, 1].

@@ -12,6 +12,7 @@ import numpy as np
 from benchmark import ablation, metrics, predictions, results
 from benchmark.budget import Budget
 from benchmark.data import BenchmarkData, PairSet
+from benchmark.interfaces import option_kwargs
 from benchmark.registry import get_baseline, get_task
 from builder.geometry import rng_for
 
@@ -182,8 +183,7 @@ def run_one(
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     test = task.pairs(data, task.eval_split)
-    mine = {k: v for k, v in (options or {}).items() if k in cls.options}
-    model = cls(seed=seed, budget=budget, device=device, **({"options": mine} if mine else {}))
+    model = cls(seed=seed, budget=budget, device=device, **option_kwargs(cls, options))
     n_train = 0
     if cls.trains:
         train = task.pairs(data, task.train_split)
