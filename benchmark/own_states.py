@@ -1,4 +1,8 @@
-"""One furniture's own states for a reward model: the built dataset's plus those an agent meets.
+"""States an agent meets, added to a built dataset for a reward model.
+
+:class:`OwnStatesData` extends one furniture's states (``conformity-ivar``),
+:class:`DecisionStatesData` every furniture's (``conformity-decisions``: the successors
+of the states on a few random correct assemblies, :func:`decision_states`).
 
 The thesis trained its reward model on Ivar's own states. The built dataset holds a
 capped sample of them (version 1: 1001 of the 3268 Ivar states its enumeration found,
@@ -23,7 +27,7 @@ dataset's (:func:`benchmark.tasks.own_state_division`).
 
 A model trained here is used as a reward that samples its *own* cloud of each state
 (:class:`benchmark.rewards.Learned2D`), and the pool has few correct states (version 1:
-15), each stored as one cloud. :meth:`OwnStatesData.resampled_clouds` draws fresh
+15), each stored as one cloud. :meth:`ExtendedStatesData.resampled_clouds` draws fresh
 clouds of every state the environment can pose (draw ``k`` from
 ``rng_for(version seed, state id, "points", "draw", k)``), so a model can learn the
 state rather than one sample of it.
@@ -92,52 +96,84 @@ def reachable_states(f, *, episodes: int = ROLLOUTS) -> list:
     return list(found.values())
 
 
-class OwnStatesData(BenchmarkData):
-    """A built dataset whose states of ``furniture_id`` are extended by :func:`reachable_states`.
+#: Random correct paths per furniture whose decisions :func:`decision_states` collects.
+DECISION_PATHS = 2
 
-    Parameters
-    ----------
-    root : path
-        The built dataset (its drawings, tables and clouds are used as they are).
-    furniture_id : str
-        Must be in the dataset.
-    assets : path, optional
-        IKEA assets (``--assets`` / ``$ASSEMBLY2D_ASSETS``).
-    episodes : int
-        Random episodes of :func:`reachable_states`.
+
+def decision_states(f, *, paths: int = DECISION_PATHS) -> list:
+    """The decisions of ``paths`` random correct assemblies of furniture ``f``.
+
+    From the seed part, each step notes every successor of the current state (each
+    attach an agent can choose there, right or wrong) and takes a correct one at random
+    (``rng_for("decision-states", furniture)``), until the furniture is complete.
+    Unlike :func:`reachable_states` it does not walk every correct state (their number
+    grows with the orderings of the parts), so it costs a few seconds for any furniture.
+
+    Returns
+    -------
+    list of builder.states.AssemblyState
+        Distinct by id, first seen first; the seed-only start state included.
+    """
+    # lazy: the environment (renderer, physics) only when states are collected
+    from benchmark.envs import AssembleEnv
+
+    env = AssembleEnv(f, reward="oracle3d", observe=("graph",))
+    rng = rng_for("decision-states", f.id)
+    found: dict[str, object] = {}
+    for _ in range(int(paths)):
+        env.reset(seed=0)
+        found.setdefault(env.state.id, env.state)
+        while True:
+            valid = env.valid_actions()
+            nxt = env.successors(valid)
+            for s in nxt:
+                found.setdefault(s.id, s)
+            right = [a for a, s in zip(valid.tolist(), nxt, strict=True)
+                     if s.kind != "misassembled"]
+            if not right:
+                break
+            _, _, term, trunc, _ = env.step(right[int(rng.integers(len(right)))])
+            if term or trunc:
+                break
+    env.close()
+    return list(found.values())
+
+
+class ExtendedStatesData(BenchmarkData):
+    """A built dataset whose states are extended by states the environment poses.
+
+    The base of :class:`OwnStatesData` (one furniture) and :class:`DecisionStatesData`
+    (every furniture): subclasses call :meth:`_extend` per furniture. Extra states get
+    clouds as the builder samples them (``rng_for(version seed, state id, "points")``);
+    :meth:`resampled_clouds` draws fresh ones of every posed state.
     """
 
-    def __init__(self, root: str | Path, furniture_id: str, *, assets=None,
-                 episodes: int = ROLLOUTS, cache_bytes: int = 1 << 30):
+    def __init__(self, root: str | Path, *, cache_bytes: int = 1 << 30):
         super().__init__(root, cache_bytes=cache_bytes)
-        # lazy: the environment (renderer, physics) only when states are collected
-        from benchmark.envs import load
-
-        base = self.table("states")
-        mine = base[base["furniture_id"] == furniture_id]
-        if mine.empty:
-            raise DatasetError(f"{self.root}: no states of {furniture_id!r} to extend")
-        self.furniture_id = furniture_id
-        self.episodes = int(episodes)
-        self._f = load(furniture_id, assets)
-        known = set(mine["state_id"])
-        reached = reachable_states(self._f, episodes=episodes)
-        # every state the environment can pose (dataset ids included): resampled clouds
-        self._posed = {s.id: s for s in reached}
-        self._extra = {s.id: s for s in reached if s.id not in known}
-        self._split = mine["split"].iloc[0]
-        self._cls = mine["class"].iloc[0]
         self._seed = int(self.info.get("config", {}).get("seed", 0))
+        self._furniture: dict = {}  # furniture id -> Furniture
+        self._posed: dict = {}  # state id -> AssemblyState, dataset ids included
+        self._extra: dict = {}  # state id -> AssemblyState, not in the dataset
         self._extra_clouds: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+
+    def _extend(self, f, reached, known: set) -> None:
+        """Add furniture ``f``'s ``reached`` states (those not in ``known`` are new)."""
+        self._furniture[f.id] = f
+        for s in reached:
+            self._posed[s.id] = s
+            if s.id not in known:
+                self._extra[s.id] = s
 
     @cached_property
     def states(self) -> pd.DataFrame:
         base = self.table("states")
-        n = self._f.n_parts
+        meta = base.groupby("furniture_id", sort=False)[["class", "split"]].first()
         rows = [{
-            "state_id": s.id, "furniture_id": self.furniture_id, "class": self._cls,
-            "split": self._split, "label": s.label, "kind": s.kind, "n_placed": s.n_placed,
-            "n_parts": n, "placed": np.asarray(s.placed, np.int32),
+            "state_id": s.id, "furniture_id": s.furniture,
+            "class": meta.at[s.furniture, "class"], "split": meta.at[s.furniture, "split"],
+            "label": s.label, "kind": s.kind, "n_placed": s.n_placed,
+            "n_parts": self._furniture[s.furniture].n_parts,
+            "placed": np.asarray(s.placed, np.int32),
             "wrong": np.asarray(s.wrong, np.int32), "n_wrong": len(s.wrong),
             "error_families": np.asarray(s.errors, object), "usd_path": None,
             "usd_prim": None, "pointcloud_path": None, "pointcloud_row": -1,
@@ -150,19 +186,20 @@ class OwnStatesData(BenchmarkData):
         """States added to the dataset's."""
         return len(self._extra)
 
-    def describe(self) -> dict:
-        return {**super().describe(), "states_extended": {
-            "furniture_id": self.furniture_id, "added": self.n_extra,
-            "source": "benchmark.own_states.reachable_states", "episodes": self.episodes,
-            "resampled": self.n_posed}}
+    @property
+    def n_posed(self) -> int:
+        """States :meth:`resampled_clouds` draws afresh."""
+        return len(self._posed)
+
+    def _sample(self, s, *key) -> tuple[np.ndarray, np.ndarray]:
+        p, q = sample_state(self._furniture[s.furniture], s, N_POINTS,
+                            rng=rng_for(self._seed, s.id, "points", *key))
+        return np.asarray(p, np.float32), np.asarray(q, np.float32)
 
     def _cloud(self, state_id: str) -> tuple[np.ndarray, np.ndarray]:
         got = self._extra_clouds.get(state_id)
         if got is None:
-            got = sample_state(self._f, self._extra[state_id], rng=rng_for(
-                self._seed, state_id, "points"))
-            got = (np.asarray(got[0], np.float32), np.asarray(got[1], np.float32))
-            self._extra_clouds[state_id] = got
+            got = self._extra_clouds[state_id] = self._sample(self._extra[state_id])
         return got
 
     def resampled_clouds(self, state_ids, draw: int) -> tuple[np.ndarray, np.ndarray]:
@@ -190,14 +227,8 @@ class OwnStatesData(BenchmarkData):
         for i, sid in enumerate(ids):
             s = self._posed.get(sid)
             if s is not None:
-                pts[i], nrm[i] = sample_state(self._f, s, N_POINTS, rng=rng_for(
-                    self._seed, sid, "points", "draw", int(draw)))
+                pts[i], nrm[i] = self._sample(s, "draw", int(draw))
         return pts, nrm
-
-    @property
-    def n_posed(self) -> int:
-        """States :meth:`resampled_clouds` draws afresh."""
-        return len(self._posed)
 
     def clouds(self, state_ids, *, normals: bool = False, cache: bool = True):
         ids = list(state_ids)
@@ -218,3 +249,80 @@ class OwnStatesData(BenchmarkData):
             if normals:
                 nrm[i] = q
         return pts, nrm
+
+
+class OwnStatesData(ExtendedStatesData):
+    """A built dataset whose states of ``furniture_id`` are extended by :func:`reachable_states`.
+
+    Parameters
+    ----------
+    root : path
+        The built dataset (its drawings, tables and clouds are used as they are).
+    furniture_id : str
+        Must be in the dataset.
+    assets : path, optional
+        IKEA assets (``--assets`` / ``$ASSEMBLY2D_ASSETS``).
+    episodes : int
+        Random episodes of :func:`reachable_states`.
+    """
+
+    def __init__(self, root: str | Path, furniture_id: str, *, assets=None,
+                 episodes: int = ROLLOUTS, cache_bytes: int = 1 << 30):
+        super().__init__(root, cache_bytes=cache_bytes)
+        # lazy: the environment (renderer, physics) only when states are collected
+        from benchmark.envs import load
+
+        base = self.table("states")
+        mine = base[base["furniture_id"] == furniture_id]
+        if mine.empty:
+            raise DatasetError(f"{self.root}: no states of {furniture_id!r} to extend")
+        self.furniture_id = furniture_id
+        self.episodes = int(episodes)
+        self._f = load(furniture_id, assets)
+        self._extend(self._f, reachable_states(self._f, episodes=episodes),
+                     set(mine["state_id"]))
+
+    def describe(self) -> dict:
+        return {**super().describe(), "states_extended": {
+            "furniture_id": self.furniture_id, "added": self.n_extra,
+            "source": "benchmark.own_states.reachable_states", "episodes": self.episodes,
+            "resampled": self.n_posed}}
+
+
+class DecisionStatesData(ExtendedStatesData):
+    """A built dataset whose every furniture's states are extended by :func:`decision_states`.
+
+    Parameters
+    ----------
+    root : path
+        The built dataset.
+    assets : path, optional
+        IKEA assets (``--assets`` / ``$ASSEMBLY2D_ASSETS``); procedural furniture needs none.
+    paths : int
+        Random correct paths per furniture.
+    """
+
+    def __init__(self, root: str | Path, *, assets=None, paths: int = DECISION_PATHS,
+                 cache_bytes: int = 1 << 30):
+        super().__init__(root, cache_bytes=cache_bytes)
+        # lazy: the environment (renderer, physics) only when states are collected
+        from benchmark.envs import load
+        from benchmark.progress import track
+
+        base = self.table("states")
+        known = set(base["state_id"])
+        self.paths = int(paths)
+        #: furniture id -> the ids of its decision states, first met first
+        self.decisions: dict[str, list[str]] = {}
+        ids = sorted(base["furniture_id"].unique())
+        for fid in track(ids, "decision states", len(ids)):
+            f = load(fid, assets)
+            reached = decision_states(f, paths=self.paths)
+            self._extend(f, reached, known)
+            self.decisions[fid] = [s.id for s in reached]
+
+    def describe(self) -> dict:
+        return {**super().describe(), "states_extended": {
+            "furniture": len(self.decisions), "added": self.n_extra,
+            "source": "benchmark.own_states.decision_states", "paths": self.paths,
+            "resampled": self.n_posed}}

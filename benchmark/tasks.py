@@ -66,9 +66,19 @@
     positives and misassembled states with every part placed; no difficulty tiers.
     Pair ids ``<F>/neg/<state_id>`` and ``<F>/pos/<k:05d>``.
 
-``conformity``, ``conformity-thesis`` and ``conformity-progress`` train on ``train`` and
-are evaluated on ``test`` (unseen furniture); ``conformity-ivar`` holds one furniture's
-states out.
+``conformity-decisions``
+    ``conformity-progress``'s pairs plus the attaches an agent ranks: per furniture F of
+    the split, the successors of every state on 2 random correct assemblies
+    (:func:`benchmark.own_states.decision_states`; the environment, hence the IKEA
+    meshes for IKEA furniture); up to :data:`DECISION_NEGATIVES` of the misassembled
+    ones, each with one drawing of F, and as many positives cycling through the correct
+    states met, labelled and drawn as in ``conformity-progress`` (from
+    ``rng_for("conformity-decisions", split, F)``). Pair ids ``<F>/dec/neg/<state_id>``
+    and ``<F>/dec/pos/<k:05d>``.
+
+``conformity``, ``conformity-thesis``, ``conformity-progress`` and ``conformity-decisions``
+train on ``train`` and are evaluated on ``test`` (unseen furniture); ``conformity-ivar``
+holds one furniture's states out.
 """
 
 from __future__ import annotations
@@ -313,10 +323,24 @@ class ConformityProgress(Task):
     )
 
     def build(self, data: BenchmarkData, split: str) -> pd.DataFrame:
-        st = data.states[data.states["split"] == split]
+        parts = self._progress_parts(data, data.states, split)
+        if not parts:
+            raise DatasetError(f"{data.root}: task {self.name!r}: no furniture of split "
+                               f"{split!r} with both correct and misassembled states")
+        return pd.concat(parts, ignore_index=True)
+
+    @staticmethod
+    def _views_by_furniture(data: BenchmarkData, split: str) -> dict[str, np.ndarray]:
+        """Each furniture's view ids of the split, by azimuth."""
         views = data.views[data.views["split"] == split]
-        by_furniture = {f: g.sort_values(["azimuth", "view_id"], kind="stable")["view_id"]
-                        .to_numpy(str) for f, g in views.groupby("furniture_id", sort=True)}
+        return {f: g.sort_values(["azimuth", "view_id"], kind="stable")["view_id"]
+                .to_numpy(str) for f, g in views.groupby("furniture_id", sort=True)}
+
+    def _progress_parts(self, data: BenchmarkData, states: pd.DataFrame,
+                        split: str) -> list[pd.DataFrame]:
+        """Per furniture of the split, its pairs over ``states`` (the dataset's)."""
+        st = states[states["split"] == split]
+        by_furniture = self._views_by_furniture(data, split)
         parts = []
         for f, mine in st.groupby("furniture_id", sort=True):
             vw = by_furniture.get(f)
@@ -334,6 +358,63 @@ class ConformityProgress(Task):
                 f, mine["class"].iloc[0], split, rng, vw, correct, neg_states=sid,
                 neg_pair_ids=[f"{f}/neg/{s}" for s in sid],
                 neg_hard=(neg["n_placed"] == neg["n_parts"]).to_numpy(), pos_prefix=f"{f}/pos"))
+        return parts
+
+
+#: Misassembled decision states per furniture and split in :class:`ConformityDecisions`.
+DECISION_NEGATIVES = 64
+
+
+class ConformityDecisions(ConformityProgress):
+    """``conformity-progress`` plus the attaches an agent chooses among (module docstring)."""
+
+    name = "conformity-decisions"
+    description = (
+        "conformity-progress's pairs plus, per furniture, the successors of the states on "
+        "random correct assemblies (the attaches a greedy agent ranks): correct so far?"
+    )
+    #: its decision states need the environment, hence the IKEA meshes
+    needs_assets = True
+
+    def extend(self, data: BenchmarkData) -> BenchmarkData:
+        """The dataset with every furniture's decision states
+        (:class:`benchmark.own_states.DecisionStatesData`), memoized."""
+        # lazy: the environment (renderer, physics) only when this task's pairs are built
+        from benchmark.own_states import DecisionStatesData
+
+        if isinstance(data, DecisionStatesData):
+            return data
+        if "decision-states" not in data.memo:
+            data.memo["decision-states"] = DecisionStatesData(
+                data.root, assets=data.memo.get(ASSETS_MEMO))
+        return data.memo["decision-states"]
+
+    def pairs(self, data: BenchmarkData, split: str):
+        return super().pairs(self.extend(data), split)
+
+    def build(self, data: BenchmarkData, split: str) -> pd.DataFrame:
+        # the dataset's states as conformity-progress pairs them, then the decisions
+        parts = self._progress_parts(data, data.table("states"), split)
+        st = data.states.set_index("state_id")
+        by_furniture = self._views_by_furniture(data, split)
+        for f, ids in sorted(getattr(data, "decisions", {}).items()):
+            vw = by_furniture.get(f)
+            mine = st.loc[ids]
+            if vw is None or (mine["split"] != split).any():
+                continue
+            neg = mine[mine["kind"] == "misassembled"].sort_index()
+            correct = np.sort(mine.index[mine["kind"] != "misassembled"].to_numpy(str))
+            if not len(neg) or not len(correct):
+                continue
+            rng = rng_for("conformity-decisions", split, f)
+            if len(neg) > DECISION_NEGATIVES:
+                neg = neg.iloc[np.sort(rng.choice(len(neg), DECISION_NEGATIVES, replace=False))]
+            sid = neg.index.to_numpy(str)
+            parts.append(_correct_so_far_pairs(
+                f, mine["class"].iloc[0], split, rng, vw, correct, neg_states=sid,
+                neg_pair_ids=[f"{f}/dec/neg/{s}" for s in sid],
+                neg_hard=(neg["n_placed"] == neg["n_parts"]).to_numpy(),
+                pos_prefix=f"{f}/dec/pos"))
         if not parts:
             raise DatasetError(f"{data.root}: task {self.name!r}: no furniture of split "
                                f"{split!r} with both correct and misassembled states")
@@ -346,3 +427,5 @@ CONFORMITY_THESIS = register_task(ConformityThesis())
 CONFORMITY_IVAR = register_task(OwnStates("conformity-ivar", "chair_ivar_0668"))
 #: The assembly task's reward-model data on unseen furniture.
 CONFORMITY_PROGRESS = register_task(ConformityProgress())
+#: The same with the attaches an agent chooses among (a reward model that ranks them).
+CONFORMITY_DECISIONS = register_task(ConformityDecisions())

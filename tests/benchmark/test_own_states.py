@@ -177,3 +177,86 @@ def test_resampled_clouds_are_fresh_keyed_draws_of_the_posed_states(smoke_datase
     assert posed
     with pytest.raises(ValueError, match="draw"):
         own.resampled_clouds(ids, 0)
+
+
+def test_decision_states_hold_every_successor_along_correct_paths():
+    """From the seed state to the complete one, a path of correct states whose every
+    successor is collected; the same furniture gives the same states."""
+    from benchmark.envs import AssembleEnv
+    from benchmark.own_states import decision_states
+
+    f = _ivar()
+    got = decision_states(f, paths=1)
+    ids = [s.id for s in got]
+    assert ids == [s.id for s in decision_states(f, paths=1)]  # seeded
+    assert len(set(ids)) == len(ids)
+    assert sum(s.kind == "complete" for s in got) == 1
+    env = AssembleEnv(f, observe=("graph",))
+    env.reset(seed=0)
+    assert ids[0] == env.state.id  # the seed state first
+    found = set(ids)
+    path: list[int] = []
+    while env.state.kind != "complete":
+        valid = env.valid_actions()
+        assert all(s.id in found for s in env.successors(valid))
+        # the path goes on through a correct successor whose successors are all collected
+        # (or the complete state); find it by trying each
+        for a, s in zip(valid.tolist(), env.successors(valid), strict=True):
+            if s.kind == "misassembled":
+                continue
+            env.reset(seed=0)
+            for b in [*path, a]:
+                env.step(b)
+            nxt = env.valid_actions()
+            if env.state.kind == "complete" or all(
+                    t.id in found for t in env.successors(nxt)):
+                path.append(a)
+                break
+        else:
+            raise AssertionError(f"no collected path on from {env.state.id}")
+    assert len(path) == f.n_parts - 1
+    assert len(decision_states(f, paths=2)) > len(got)
+
+
+@pytest.mark.slow
+def test_conformity_decisions_adds_the_attaches_to_progress_pairs(smoke2_dataset):
+    """The task is conformity-progress's pairs plus, per furniture, decision states labelled
+    correct so far, capped, seeded; built from generated furniture with no assets."""
+    from benchmark.data import BenchmarkData
+    from benchmark.own_states import DecisionStatesData
+    from benchmark.tasks import DECISION_NEGATIVES
+
+    task = get_task("conformity-decisions")
+    assert task.needs_assets and get_task("conformity-progress").name == "conformity-progress"
+    data = BenchmarkData(smoke2_dataset)
+    ext = task.extend(data)
+    assert isinstance(ext, DecisionStatesData) and task.extend(data) is ext  # memoized
+    assert set(ext.decisions) == set(data.states["furniture_id"])
+    assert ext.describe()["states_extended"]["added"] == ext.n_extra > 0
+    st = ext.states.set_index("state_id")
+    assert st.index.is_unique
+    for split in ("train", "validation", "test"):
+        pairs = task.pairs(data, split)
+        f = pairs.frame
+        dec = f["pair_id"].str.contains("/dec/").to_numpy()
+        base = get_task("conformity-progress").pairs(BenchmarkData(smoke2_dataset), split)
+        # the dataset's pairs, unchanged
+        assert f[~dec].reset_index(drop=True).equals(base.frame.reset_index(drop=True))
+        assert dec.any() and f["pair_id"].is_unique
+        d = f[dec]
+        kinds = st.loc[d["state_id"], "kind"].to_numpy()
+        pos = d["label"].to_numpy() == 1
+        assert pos.sum() == (~pos).sum()
+        assert set(kinds[pos]) <= {"complete", "incomplete"}
+        assert set(kinds[~pos]) == {"misassembled"}
+        assert (st.loc[d["state_id"], "split"] == split).all()
+        assert (d.groupby("furniture_id")["label"].apply(lambda x: (x == 0).sum())
+                <= DECISION_NEGATIVES).all()
+        for fid, g in d.groupby("furniture_id"):
+            assert set(g["state_id"]) <= set(ext.decisions[fid])
+        # every pair's cloud can be read: the stored one, or the builder's draw of an extra
+        ids, p, n, inv = pairs.clouds(normals=True)
+        assert p.shape == n.shape == (len(ids), p.shape[1], 3) and np.isfinite(p).all()
+        assert len(inv) == len(f)
+        again = task.build(ext, split).sort_values("pair_id").reset_index(drop=True)
+        assert again.equals(f[list(again.columns)].reset_index(drop=True))  # deterministic
