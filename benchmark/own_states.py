@@ -96,8 +96,9 @@ def reachable_states(f, *, episodes: int = ROLLOUTS) -> list:
     return list(found.values())
 
 
-#: Random correct paths per furniture whose decisions :func:`decision_states` collects.
-DECISION_PATHS = 2
+#: Random correct paths per furniture whose decisions :func:`decision_states` collects
+#: (one path meets tens of misassembled successors per step, beyond the 64 a task keeps).
+DECISION_PATHS = 1
 
 
 def decision_states(f, *, paths: int = DECISION_PATHS) -> list:
@@ -117,7 +118,8 @@ def decision_states(f, *, paths: int = DECISION_PATHS) -> list:
     # lazy: the environment (renderer, physics) only when states are collected
     from benchmark.envs import AssembleEnv
 
-    env = AssembleEnv(f, reward="oracle3d", observe=("graph",))
+    # the graph observation only; sized to the furniture (generated ones exceed 16 parts)
+    env = AssembleEnv(f, reward="oracle3d", observe=("graph",), max_parts=max(16, f.n_parts))
     rng = rng_for("decision-states", f.id)
     found: dict[str, object] = {}
     for _ in range(int(paths)):
@@ -148,17 +150,17 @@ class ExtendedStatesData(BenchmarkData):
     :meth:`resampled_clouds` draws fresh ones of every posed state.
     """
 
-    def __init__(self, root: str | Path, *, cache_bytes: int = 1 << 30):
+    def __init__(self, root: str | Path, *, assets=None, cache_bytes: int = 1 << 30):
         super().__init__(root, cache_bytes=cache_bytes)
         self._seed = int(self.info.get("config", {}).get("seed", 0))
-        self._furniture: dict = {}  # furniture id -> Furniture
+        self._assets = assets
+        self._furniture: dict = {}  # furniture id -> Furniture, loaded when first sampled
         self._posed: dict = {}  # state id -> AssemblyState, dataset ids included
         self._extra: dict = {}  # state id -> AssemblyState, not in the dataset
         self._extra_clouds: dict[str, tuple[np.ndarray, np.ndarray]] = {}
 
-    def _extend(self, f, reached, known: set) -> None:
-        """Add furniture ``f``'s ``reached`` states (those not in ``known`` are new)."""
-        self._furniture[f.id] = f
+    def _extend(self, reached, known: set) -> None:
+        """Add ``reached`` states (those not in ``known`` are new)."""
         for s in reached:
             self._posed[s.id] = s
             if s.id not in known:
@@ -167,12 +169,12 @@ class ExtendedStatesData(BenchmarkData):
     @cached_property
     def states(self) -> pd.DataFrame:
         base = self.table("states")
-        meta = base.groupby("furniture_id", sort=False)[["class", "split"]].first()
+        meta = base.groupby("furniture_id", sort=False)[["class", "split", "n_parts"]].first()
         rows = [{
             "state_id": s.id, "furniture_id": s.furniture,
             "class": meta.at[s.furniture, "class"], "split": meta.at[s.furniture, "split"],
             "label": s.label, "kind": s.kind, "n_placed": s.n_placed,
-            "n_parts": self._furniture[s.furniture].n_parts,
+            "n_parts": meta.at[s.furniture, "n_parts"],
             "placed": np.asarray(s.placed, np.int32),
             "wrong": np.asarray(s.wrong, np.int32), "n_wrong": len(s.wrong),
             "error_families": np.asarray(s.errors, object), "usd_path": None,
@@ -191,8 +193,17 @@ class ExtendedStatesData(BenchmarkData):
         """States :meth:`resampled_clouds` draws afresh."""
         return len(self._posed)
 
+    def _furniture_of(self, furniture_id: str):
+        f = self._furniture.get(furniture_id)
+        if f is None:
+            # lazy: the environment's loader only when a cloud is drawn
+            from benchmark.envs import load
+
+            f = self._furniture[furniture_id] = load(furniture_id, self._assets)
+        return f
+
     def _sample(self, s, *key) -> tuple[np.ndarray, np.ndarray]:
-        p, q = sample_state(self._furniture[s.furniture], s, N_POINTS,
+        p, q = sample_state(self._furniture_of(s.furniture), s, N_POINTS,
                             rng=rng_for(self._seed, s.id, "points", *key))
         return np.asarray(p, np.float32), np.asarray(q, np.float32)
 
@@ -268,7 +279,7 @@ class OwnStatesData(ExtendedStatesData):
 
     def __init__(self, root: str | Path, furniture_id: str, *, assets=None,
                  episodes: int = ROLLOUTS, cache_bytes: int = 1 << 30):
-        super().__init__(root, cache_bytes=cache_bytes)
+        super().__init__(root, assets=assets, cache_bytes=cache_bytes)
         # lazy: the environment (renderer, physics) only when states are collected
         from benchmark.envs import load
 
@@ -278,15 +289,23 @@ class OwnStatesData(ExtendedStatesData):
             raise DatasetError(f"{self.root}: no states of {furniture_id!r} to extend")
         self.furniture_id = furniture_id
         self.episodes = int(episodes)
-        self._f = load(furniture_id, assets)
-        self._extend(self._f, reachable_states(self._f, episodes=episodes),
-                     set(mine["state_id"]))
+        self._f = self._furniture[furniture_id] = load(furniture_id, assets)
+        self._extend(reachable_states(self._f, episodes=episodes), set(mine["state_id"]))
 
     def describe(self) -> dict:
         return {**super().describe(), "states_extended": {
             "furniture_id": self.furniture_id, "added": self.n_extra,
             "source": "benchmark.own_states.reachable_states", "episodes": self.episodes,
             "resampled": self.n_posed}}
+
+
+def _walk(job: tuple) -> list:
+    """:func:`decision_states` of one furniture id (a worker's task)."""
+    # lazy: the environment (renderer, physics) only when states are collected
+    from benchmark.envs import load
+
+    furniture_id, assets, paths = job
+    return decision_states(load(furniture_id, assets), paths=paths)
 
 
 class DecisionStatesData(ExtendedStatesData):
@@ -297,16 +316,23 @@ class DecisionStatesData(ExtendedStatesData):
     root : path
         The built dataset.
     assets : path, optional
-        IKEA assets (``--assets`` / ``$ASSEMBLY2D_ASSETS``); procedural furniture needs none.
+        IKEA assets (``--assets`` / ``$ASSEMBLY2D_ASSETS``); generated furniture needs none.
     paths : int
         Random correct paths per furniture.
+    workers : int, optional
+        Processes that walk the furniture (default: the CPU count, at most 8; 1: this
+        process). Each furniture's walk is seeded by its id, so the states do not depend
+        on the number.
     """
 
     def __init__(self, root: str | Path, *, assets=None, paths: int = DECISION_PATHS,
-                 cache_bytes: int = 1 << 30):
-        super().__init__(root, cache_bytes=cache_bytes)
-        # lazy: the environment (renderer, physics) only when states are collected
-        from benchmark.envs import load
+                 workers: int | None = None, cache_bytes: int = 1 << 30):
+        super().__init__(root, assets=assets, cache_bytes=cache_bytes)
+        # lazy: process pools and progress bars only when states are collected
+        import multiprocessing
+        import os
+        from concurrent.futures import ProcessPoolExecutor
+
         from benchmark.progress import track
 
         base = self.table("states")
@@ -315,11 +341,21 @@ class DecisionStatesData(ExtendedStatesData):
         #: furniture id -> the ids of its decision states, first met first
         self.decisions: dict[str, list[str]] = {}
         ids = sorted(base["furniture_id"].unique())
-        for fid in track(ids, "decision states", len(ids)):
-            f = load(fid, assets)
-            reached = decision_states(f, paths=self.paths)
-            self._extend(f, reached, known)
-            self.decisions[fid] = [s.id for s in reached]
+        jobs = [(fid, None if assets is None else str(assets), self.paths) for fid in ids]
+        n = min(len(ids), workers or min(8, os.cpu_count() or 1))
+        if n <= 1:
+            walks = map(_walk, jobs)
+            pool = None
+        else:  # spawn: no forked copy of a parent's torch threads
+            pool = ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("spawn"))
+            walks = pool.map(_walk, jobs, chunksize=4)
+        try:
+            for fid, reached in track(zip(ids, walks, strict=True), "decision states", len(ids)):
+                self._extend(reached, known)
+                self.decisions[fid] = [s.id for s in reached]
+        finally:
+            if pool is not None:
+                pool.shutdown(cancel_futures=True)
 
     def describe(self) -> dict:
         return {**super().describe(), "states_extended": {

@@ -10,6 +10,7 @@ breadth-first enumeration of the states reachable from the seed, capped and stra
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import time
 from dataclasses import dataclass, field
@@ -384,10 +385,19 @@ def _finish(sp: AssemblySpace, node: _Node) -> list[_Node]:
 
 def _key(furniture_id: str, entries) -> str:
     """Canonical key from (group, representative pose) pairs: equal geometry, equal key."""
-    parts = []
-    for g, q in sorted(entries, key=lambda e: (e[0], tuple(np.round(e[1][:3], 5).ravel() + 0.0))):
-        parts.append(f"{g}:" + ",".join(f"{v:.5f}" for v in (np.round(q[:3], 5) + 0.0).ravel()))
-    return furniture_id + "|" + ";".join(parts)
+    parts = sorted(_key_entry(g, q.dtype.str, q.shape, q.tobytes()) for g, q in entries)
+    return furniture_id + "|" + ";".join(text for _, text in parts)
+
+
+@functools.lru_cache(maxsize=1 << 16)
+def _key_entry(g, dtype: str, shape: tuple, pose: bytes) -> tuple[tuple, str]:
+    """One entry of :func:`_key`: its sort key (group, rounded rows) and its text.
+
+    Memoized by the pose's bytes: the successors of a state share all its parts' entries
+    (an environment's successors and the miner build thousands of keys from few poses).
+    """
+    r = (np.round(np.frombuffer(pose, dtype=dtype).reshape(shape)[:3], 5) + 0.0).ravel()
+    return (g, tuple(r)), f"{g}:" + ",".join(f"{v:.5f}" for v in r)
 
 
 def correct_state(f, placed) -> AssemblyState:

@@ -231,6 +231,8 @@ def test_conformity_decisions_adds_the_attaches_to_progress_pairs(smoke2_dataset
     data = BenchmarkData(smoke2_dataset)
     ext = task.extend(data)
     assert isinstance(ext, DecisionStatesData) and task.extend(data) is ext  # memoized
+    # the walks are seeded per furniture: the same states in one process as in a pool
+    assert DecisionStatesData(smoke2_dataset, workers=1).decisions == ext.decisions
     assert set(ext.decisions) == set(data.states["furniture_id"])
     assert ext.describe()["states_extended"]["added"] == ext.n_extra > 0
     st = ext.states.set_index("state_id")
