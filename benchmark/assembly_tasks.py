@@ -171,10 +171,12 @@ def _episode(env, policy, seed: int) -> dict:
 
 
 def train_reward(task_name: str, model: str, seed: int, budget: Budget, device: str, *,
-                 data, results_dir: str | Path, options: dict | None = None) -> dict:
+                 data, results_dir: str | Path, options: dict | None = None,
+                 reward_task: str | None = None) -> dict:
     """Train the ``learned2d`` reward model of an assembly task as the task says.
 
     Runs the conformity baseline ``model`` on the task's :attr:`AssemblyTask.reward_task`
+    (or on ``reward_task``, a conformity task, when given: e.g. ``conformity-decisions``)
     (:func:`benchmark.runner.run_one`: fit on its ``train`` split, scored on its ``test``
     split, result and checkpoint written under ``results_dir``).
 
@@ -192,18 +194,19 @@ def train_reward(task_name: str, model: str, seed: int, budget: Budget, device: 
     cls = get_baseline(model)
     if not getattr(cls, "trains", False):
         raise ConfigError(f"learned2d: {model!r} does not train")
-    if task.reward_task is None:
+    on = reward_task or task.reward_task
+    if on is None:
         raise ConfigError(f"task {task_name!r} names no data to train the learned2d model "
                           f"{model!r} on: pass --reward-checkpoint")
-    rec = runner.run_one(data, task.reward_task, model, seed, budget, device,
+    rec = runner.run_one(data, on, model, seed, budget, device,
                          results_dir=results_dir, options=options)
-    stem = results.result_filename(task.reward_task, model, seed).removesuffix(".json")
+    stem = results.result_filename(on, model, seed).removesuffix(".json")
     ckpt = Path(results_dir) / "models" / stem / "model.pt"
     if not ckpt.is_file():
-        raise ConfigError(f"learned2d: training {model!r} on {task.reward_task!r} wrote no "
+        raise ConfigError(f"learned2d: training {model!r} on {on!r} wrote no "
                           f"checkpoint at {ckpt}")
     return {
-        "checkpoint": str(ckpt), "task": task.reward_task, "model": model, "seed": int(seed),
+        "checkpoint": str(ckpt), "task": on, "model": model, "seed": int(seed),
         "result": str(Path(results_dir) / f"{stem}.json"), "dataset": rec["dataset"],
         "auroc": rec["metrics"]["auroc"], "hard_auroc": rec["hard"]["metrics"]["auroc"],
         "fit_s": rec["timings"]["fit_s"],

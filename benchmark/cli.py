@@ -258,7 +258,7 @@ def _evaluate_assembly(args, tasks, policies, seeds, budget, device, results_dir
     from benchmark import assembly_tasks
 
     # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
-    from benchmark.registry import get_baseline
+    from benchmark.registry import get_baseline, get_task
 
     def checkpoint(policy: str):
         takes = "checkpoint" in (getattr(get_baseline(policy), "options", None) or {})
@@ -275,6 +275,13 @@ def _evaluate_assembly(args, tasks, policies, seeds, budget, device, results_dir
     train_reward = (not args.reward_checkpoint and getattr(
         get_baseline(args.reward_model), "trains", False) and any(
         getattr(get_baseline(p), "reward", None) == "learned2d" for p in policies))
+    if args.reward_task is not None:
+        if not train_reward:
+            raise ConfigError("--reward-task names what a learned2d model that trains is "
+                              "trained on: it needs a learned2d policy, a --reward-model that "
+                              "trains, and no --reward-checkpoint")
+        if getattr(get_task(args.reward_task), "kind", "conformity") != "conformity":
+            raise ConfigError(f"--reward-task {args.reward_task!r} is not a conformity task")
     data = _open_data(args.data, args.assets) if train_reward else None
     trained: dict = {}
     out = []
@@ -289,7 +296,8 @@ def _evaluate_assembly(args, tasks, policies, seeds, budget, device, results_dir
                         trained[t, s] = assembly_tasks.train_reward(
                             t, args.reward_model, s, budget, device, data=data,
                             results_dir=results_dir,
-                            options=reward_kwargs["learned2d"].get("options"))
+                            options=reward_kwargs["learned2d"].get("options"),
+                            reward_task=args.reward_task)
                         got = trained[t, s]
                         console.print(
                             f"  {got['task']} / {args.reward_model} / seed {s}: held-out "
@@ -538,6 +546,11 @@ def parser() -> argparse.ArgumentParser:
         "weights for a learned2d model that trains (default: trained as the task says, e.g. "
         "assembly-thesis on conformity-ivar's train split of --data)"),
         option_help="an option of the --reward-model (repeatable; also used to train it)")
+    g.add_argument("--reward-task", metavar="TASK", default=None,
+                   help="conformity task a learned2d model that trains is trained on when no "
+                        "--reward-checkpoint is given (default: the assembly task's own, "
+                        "conformity-progress for assembly, conformity-ivar for "
+                        "assembly-thesis)")
     g.add_argument("--record", metavar="DIR", default=None,
                    help="write each furniture's first episode as MCAP under DIR")
     p.add_argument("--option", action="append", metavar="NAME=VALUE",

@@ -262,3 +262,42 @@ def test_conformity_decisions_adds_the_attaches_to_progress_pairs(smoke2_dataset
         assert len(inv) == len(f)
         again = task.build(ext, split).sort_values("pair_id").reset_index(drop=True)
         assert again.equals(f[list(again.columns)].reset_index(drop=True))  # deterministic
+
+
+@pytest.mark.slow
+def test_reward_task_trains_the_reward_model_on_conformity_decisions(smoke_dataset, tmp_path):
+    """--reward-task replaces the assembly task's own reward data; the result says so."""
+    from benchmark.cli import main
+
+    out = tmp_path / "results"
+    rc = main(["evaluate", "--tasks", "assembly-thesis", "--baselines", "greedy-learned2d",
+               "--reward-model", "viewmatch", "--reward-task", "conformity-decisions",
+               "--budget", "smoke", "--episodes", "1", "--data", str(smoke_dataset),
+               "--assets", str(ikea_assets()), "--results", str(out), "--device", "cpu",
+               "--reward-points", "512"])
+    assert rc == 0
+    rec = json.loads((out / "assembly-thesis__greedy-learned2d__seed0.json").read_text())
+    trained = rec["baseline_config"]["reward_training"]
+    assert trained["task"] == "conformity-decisions"
+    assert (out / "models" / "conformity-decisions__viewmatch__seed0" / "model.pt").is_file()
+    conf = json.loads((out / "conformity-decisions__viewmatch__seed0.json").read_text())
+    assert conf["dataset"]["states_extended"]["source"].endswith("decision_states")
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--reward-checkpoint", "x.pt"], "--reward-task names what"),
+    (["--reward-task", "assembly"], "is not a conformity task"),
+    (["--reward-task", "conformity-decisons"], "conformity-decisions"),  # did you mean
+])
+def test_reward_task_refuses_what_it_cannot_train(extra, message, tmp_path, capsys):
+    from benchmark.cli import main
+
+    argv = ["evaluate", "--tasks", "assembly-thesis", "--baselines", "greedy-learned2d",
+            "--reward-model", "viewmatch", "--budget", "smoke", "--results",
+            str(tmp_path / "r"), "--assets", str(ikea_assets())]
+    if "--reward-task" not in extra:
+        extra = ["--reward-task", "conformity-decisions", *extra]
+    assert main([*argv, *extra]) == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]  # after the run's info line
+    assert err.startswith("error:") and message in err
+    assert not (tmp_path / "r").exists()
