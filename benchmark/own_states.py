@@ -322,7 +322,9 @@ class DecisionStatesData(ExtendedStatesData):
     workers : int, optional
         Processes that walk the furniture (default: the CPU count, at most 8; 1: this
         process). Each furniture's walk is seeded by its id, so the states do not depend
-        on the number.
+        on the number. They are spawned: a script that builds this object with more than
+        one worker must guard its entry point (``if __name__ == "__main__":``), as for
+        torch's DataLoader workers.
     """
 
     def __init__(self, root: str | Path, *, assets=None, paths: int = DECISION_PATHS,
