@@ -68,7 +68,7 @@
 
 ``conformity-decisions``
     ``conformity-progress``'s pairs plus the attaches an agent ranks: per furniture F of
-    the split, the successors of every state on 2 random correct assemblies
+    the split, the successors of every state on one random correct assembly
     (:func:`benchmark.own_states.decision_states`; the environment, hence the IKEA
     meshes for IKEA furniture); up to :data:`DECISION_NEGATIVES` of the misassembled
     ones, each with one drawing of F, and as many positives cycling through the correct
