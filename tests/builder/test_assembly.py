@@ -214,3 +214,32 @@ def test_physics_shortcuts_answer_as_the_full_tests(table):
         same.add(got)
     assert checked > 0 and same == {True, False}  # both answers were tested
     assert memo_hits > 250
+
+
+def test_state_keys_are_the_rounded_poses_in_canonical_order():
+    """``states._key`` (memoized per entry) gives the plain formula's text: entries sorted
+    by (group, pose rounded to 1e-5), each written to 5 decimals, -0.0 as 0.0."""
+    from builder import states
+
+    def plain(fid, entries):
+        def rounded(q):
+            return np.round(q[:3], 5) + 0.0
+
+        ordered = sorted(entries, key=lambda e: (e[0], tuple(rounded(e[1]).ravel())))
+        return fid + "|" + ";".join(
+            f"{g}:" + ",".join(f"{v:.5f}" for v in rounded(q).ravel()) for g, q in ordered)
+
+    rng = np.random.default_rng(7)
+    for _ in range(300):
+        entries = []
+        for _ in range(int(rng.integers(1, 7))):
+            q = np.eye(4)
+            q[:3] = rng.normal(size=(3, 4)) * 10.0 ** rng.integers(-7, 2)
+            if rng.random() < 0.3:  # on a rounding boundary, and the sign of zero
+                q[:3] = np.round(q[:3], 5) + rng.choice([0.0, 5e-6, -5e-6])
+                q[0, 0] = -0.0
+            entries.append((int(rng.integers(0, 3)), q))
+        if len(entries) > 1 and rng.random() < 0.3:
+            entries[1] = (entries[0][0], entries[0][1].copy())  # a tie
+        assert states._key("f", entries) == plain("f", entries)
+        assert states._key("f", entries[::-1]) == plain("f", entries)  # order-free
