@@ -51,6 +51,15 @@ from builder.schema import N_POINTS
 ROLLOUTS = 1000
 
 
+def _walker(f):
+    """The environment that collects ``f``'s states: graph observations only, sized to
+    the furniture (generated furniture can exceed the default 16 parts)."""
+    # lazy: the environment (renderer, physics) only when states are collected
+    from benchmark.envs import AssembleEnv
+
+    return AssembleEnv(f, reward="oracle3d", observe=("graph",), max_parts=max(16, f.n_parts))
+
+
 def reachable_states(f, *, episodes: int = ROLLOUTS) -> list:
     """States of furniture ``f`` an agent meets (see the module docstring), first seen first.
 
@@ -59,10 +68,7 @@ def reachable_states(f, *, episodes: int = ROLLOUTS) -> list:
     list of builder.states.AssemblyState
         Distinct by id; the seed-only start state included.
     """
-    # lazy: the environment (renderer, physics) only when states are collected
-    from benchmark.envs import AssembleEnv
-
-    env = AssembleEnv(f, reward="oracle3d", observe=("graph",))
+    env = _walker(f)
     found: dict[str, object] = {}
 
     def walk(path: list[int]) -> None:
@@ -115,11 +121,7 @@ def decision_states(f, *, paths: int = DECISION_PATHS) -> list:
     list of builder.states.AssemblyState
         Distinct by id, first seen first; the seed-only start state included.
     """
-    # lazy: the environment (renderer, physics) only when states are collected
-    from benchmark.envs import AssembleEnv
-
-    # the graph observation only; sized to the furniture (generated ones exceed 16 parts)
-    env = AssembleEnv(f, reward="oracle3d", observe=("graph",), max_parts=max(16, f.n_parts))
+    env = _walker(f)
     rng = rng_for("decision-states", f.id)
     found: dict[str, object] = {}
     for _ in range(int(paths)):
@@ -207,10 +209,13 @@ class ExtendedStatesData(BenchmarkData):
                             rng=rng_for(self._seed, s.id, "points", *key))
         return np.asarray(p, np.float32), np.asarray(q, np.float32)
 
-    def _cloud(self, state_id: str) -> tuple[np.ndarray, np.ndarray]:
+    def _cloud(self, state_id: str, cache: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """An extra state's stored cloud (the same draw every time), kept if ``cache``."""
         got = self._extra_clouds.get(state_id)
         if got is None:
-            got = self._extra_clouds[state_id] = self._sample(self._extra[state_id])
+            got = self._sample(self._extra[state_id])
+            if cache:
+                self._extra_clouds[state_id] = got
         return got
 
     def resampled_clouds(self, state_ids, draw: int) -> tuple[np.ndarray, np.ndarray]:
@@ -247,7 +252,7 @@ class ExtendedStatesData(BenchmarkData):
         if not extra:
             return super().clouds(ids, normals=normals, cache=cache)
         rest = [i for i, s in enumerate(ids) if s not in self._extra]
-        pts = np.empty((len(ids), *self._cloud(ids[extra[0]])[0].shape), np.float32)
+        pts = np.empty((len(ids), N_POINTS, 3), np.float32)
         nrm = np.empty_like(pts) if normals else None
         if rest:
             p, q = super().clouds([ids[i] for i in rest], normals=normals, cache=cache)
@@ -255,7 +260,7 @@ class ExtendedStatesData(BenchmarkData):
             if normals:
                 nrm[rest] = q
         for i in extra:
-            p, q = self._cloud(ids[i])
+            p, q = self._cloud(ids[i], cache)
             pts[i] = p
             if normals:
                 nrm[i] = q

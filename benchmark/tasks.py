@@ -323,7 +323,7 @@ class ConformityProgress(Task):
     )
 
     def build(self, data: BenchmarkData, split: str) -> pd.DataFrame:
-        parts = self._progress_parts(data, data.states, split)
+        parts = self._progress_parts(data.states, split, self._views_by_furniture(data, split))
         if not parts:
             raise DatasetError(f"{data.root}: task {self.name!r}: no furniture of split "
                                f"{split!r} with both correct and misassembled states")
@@ -336,11 +336,12 @@ class ConformityProgress(Task):
         return {f: g.sort_values(["azimuth", "view_id"], kind="stable")["view_id"]
                 .to_numpy(str) for f, g in views.groupby("furniture_id", sort=True)}
 
-    def _progress_parts(self, data: BenchmarkData, states: pd.DataFrame,
-                        split: str) -> list[pd.DataFrame]:
-        """Per furniture of the split, its pairs over ``states`` (the dataset's)."""
+    @staticmethod
+    def _progress_parts(states: pd.DataFrame, split: str,
+                        by_furniture: dict[str, np.ndarray]) -> list[pd.DataFrame]:
+        """Per furniture of the split, its pairs over ``states`` (the dataset's) with the
+        views of :meth:`_views_by_furniture`."""
         st = states[states["split"] == split]
-        by_furniture = self._views_by_furniture(data, split)
         parts = []
         for f, mine in st.groupby("furniture_id", sort=True):
             vw = by_furniture.get(f)
@@ -394,9 +395,9 @@ class ConformityDecisions(ConformityProgress):
 
     def build(self, data: BenchmarkData, split: str) -> pd.DataFrame:
         # the dataset's states as conformity-progress pairs them, then the decisions
-        parts = self._progress_parts(data, data.table("states"), split)
-        st = data.states.set_index("state_id")
         by_furniture = self._views_by_furniture(data, split)
+        parts = self._progress_parts(data.table("states"), split, by_furniture)
+        st = data.states.set_index("state_id")
         for f, ids in sorted(getattr(data, "decisions", {}).items()):
             vw = by_furniture.get(f)
             mine = st.loc[ids]

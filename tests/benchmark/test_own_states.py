@@ -260,6 +260,13 @@ def test_conformity_decisions_adds_the_attaches_to_progress_pairs(smoke2_dataset
         ids, p, n, inv = pairs.clouds(normals=True)
         assert p.shape == n.shape == (len(ids), p.shape[1], 3) and np.isfinite(p).all()
         assert len(inv) == len(f)
+        # cache=False keeps no extra cloud, and draws the same one as a cached read
+        extra = [i for i in ids if i in ext._extra][:20]
+        ext._extra_clouds.clear()
+        uncached = ext.clouds(extra, normals=True, cache=False)
+        assert not ext._extra_clouds
+        np.testing.assert_array_equal(uncached[0], ext.clouds(extra, normals=True)[0])
+        assert len(ext._extra_clouds) == len(extra)
         again = task.build(ext, split).sort_values("pair_id").reset_index(drop=True)
         assert again.equals(f[list(again.columns)].reset_index(drop=True))  # deterministic
 
