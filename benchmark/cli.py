@@ -410,6 +410,11 @@ def _add_learned2d_args(group, *, checkpoint_help: str, option_help: str) -> Non
                        help="learned2d: the potential is the model's score in [0, 1] (default) "
                             "or its logit (same ranking; wider step rewards where scores "
                             "saturate)")
+    group.add_argument("--reward-view", choices=["search", "goal"], default="search",
+                       help="learned2d: the model searches the split's azimuths for the "
+                            "drawing's view (default, as in the conformity tasks) or scores "
+                            "at the goal drawing's own azimuth, which the environment knows "
+                            "(a fraction of the cost)")
 
 
 def _learned2d_kwargs(args) -> dict:
@@ -422,6 +427,8 @@ def _learned2d_kwargs(args) -> dict:
         kw["n_points"] = args.reward_points
     if args.reward_potential != "score":
         kw["potential"] = args.reward_potential
+    if args.reward_view != "search":
+        kw["view"] = args.reward_view
     if args.reward_checkpoint:
         kw["checkpoint"] = args.reward_checkpoint
     options = _parse_options(args.reward_option or [])
@@ -462,9 +469,10 @@ def _cmd_bench_env(args) -> int:
         what = (f"learned2d ({args.reward_model}, {args.reward_draws} draw(s) of "
                 f"{args.reward_points or 2048} points)")
     elif (args.reward_checkpoint or args.reward_option or args.reward_draws != 1
-          or args.reward_points is not None or args.reward_potential != "score"):
+          or args.reward_points is not None or args.reward_potential != "score"
+          or args.reward_view != "search"):
         raise ConfigError("--reward-checkpoint/--reward-option/--reward-draws/--reward-points/"
-                          "--reward-potential apply to --reward learned2d")
+                          "--reward-potential/--reward-view apply to --reward learned2d")
     with console.status("stepping") as status:
         figures = bench_env(furniture, episodes=args.episodes, policy=args.policy,
                             reward=args.reward, n_points=args.n_points,

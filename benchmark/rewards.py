@@ -51,6 +51,9 @@ evaluate candidate actions without side effects (:meth:`AssembleEnv.peek`).
     model's verdict on one draw is partly the draw's. It costs ``k`` scorings a state;
     a denser cloud (``n_points``) is the cheaper way to a quieter draw.
     ``potential="logit"``: ``phi`` is the (mean) logit instead of the score.
+    ``view="goal"``: the model is offered the goal drawing's own azimuth as its only
+    view (the environment's camera, which it knows) instead of searching the split's
+    azimuths as in the conformity tasks, where a drawing's view is unknown.
 """
 
 from __future__ import annotations
@@ -84,15 +87,21 @@ class RewardProvider(abc.ABC):
     furniture : builder.furniture.Furniture
     goal : (h, w) uint8
         The goal drawing (the environment's manual view).
+    goal_azimuth : float, optional
+        The azimuth (degrees) of the goal drawing's camera, where the environment
+        knows it (:class:`benchmark.envs.AssembleEnv` draws its goal at its own
+        ``goal_azimuth``).
     bonus : float
         Completion bonus factor (see the module docstring).
     """
 
     name: str = ""
 
-    def __init__(self, furniture, *, goal: np.ndarray | None = None, bonus: float = 1.0):
+    def __init__(self, furniture, *, goal: np.ndarray | None = None,
+                 goal_azimuth: float | None = None, bonus: float = 1.0):
         self.furniture = furniture
         self.goal = goal
+        self.goal_azimuth = None if goal_azimuth is None else float(goal_azimuth)
         self.bonus = float(bonus)
         self._cache: OrderedDict = OrderedDict()
 
@@ -155,6 +164,7 @@ class Oracle3D(RewardProvider):
         furniture,
         *,
         goal=None,
+        goal_azimuth: float | None = None,
         bonus: float = 1.0,
         n_points: int = 2048,
         tau: float = 1e-3,
@@ -162,7 +172,7 @@ class Oracle3D(RewardProvider):
         icp_iterations: int = 30,
         part_aware: bool = True,
     ):
-        super().__init__(furniture, goal=goal, bonus=bonus)
+        super().__init__(furniture, goal=goal, goal_azimuth=goal_azimuth, bonus=bonus)
 
         if n_points < 16 or not tau > 0 or not icp_radius >= 0:
             raise ConfigError(
@@ -274,16 +284,19 @@ class Oracle3D(RewardProvider):
 # ----------------------------------------------------------------------- learned2d
 class _EnvData:
     """An in-memory stand-in for :class:`benchmark.data.BenchmarkData`: one drawing and
-    the clouds of the states asked about, enough for a baseline's ``predict``."""
+    the clouds of the states asked about, enough for a baseline's ``predict``; its
+    split's azimuths are the split's views, or ``azimuths`` where given."""
 
-    def __init__(self, furniture_id: str, drawing: np.ndarray, split: str):
+    def __init__(self, furniture_id: str, drawing: np.ndarray, split: str,
+                 azimuths: Sequence[int] | None = None):
 
         self.root = Path(f"<assembly env {furniture_id}>")
         self.info = {"name": "assembly2d-env", "version": "0", "fingerprint": furniture_id}
         self.name, self.version, self.fingerprint = "assembly2d-env", "0", furniture_id
         self.memo: dict = {}
         self._drawing = np.ascontiguousarray(drawing, dtype=np.uint8)
-        self._azimuths = np.asarray(view_azimuths(split), dtype=np.int64)
+        self._azimuths = np.asarray(view_azimuths(split) if azimuths is None else azimuths,
+                                    dtype=np.int64)
         self._points: dict[str, np.ndarray] = {}
         self._normals: dict[str, np.ndarray] = {}
 
@@ -326,6 +339,12 @@ class Learned2D(RewardProvider):
         its ``load(path)``.
     split : str
         Split whose view azimuths the model may search (the drawing's split).
+    view : ``"search"`` or ``"goal"``
+        ``"search"``: the model searches the split's azimuths for the drawing's view, as
+        in the conformity tasks, where the view is unknown. ``"goal"``: it scores the
+        cloud at the goal drawing's own azimuth only (``goal_azimuth``, which the
+        environment knows: it draws the goal with its own camera), a fraction of the
+        cost (one projection instead of the search's ~25 at ``coarse_step=6``).
     n_points : int
         Cloud size given to the model (the dataset's 2048).
     seed : int
@@ -351,10 +370,12 @@ class Learned2D(RewardProvider):
         furniture,
         *,
         goal=None,
+        goal_azimuth: float | None = None,
         bonus: float = 1.0,
         model: str = "silhouette",
         checkpoint: str | Path | None = None,
         split: str = "test",
+        view: str = "search",
         n_points: int = 2048,
         seed: int = 0,
         device: str = "cpu",
@@ -362,10 +383,21 @@ class Learned2D(RewardProvider):
         draws: int = 1,
         potential: str = "score",
     ):
-        super().__init__(furniture, goal=goal, bonus=bonus)
+        super().__init__(furniture, goal=goal, goal_azimuth=goal_azimuth, bonus=bonus)
 
         if goal is None:
             raise ConfigError("learned2d needs the goal drawing")
+        if view not in ("search", "goal"):
+            raise ConfigError(f"learned2d: view must be 'search' or 'goal', got {view!r}")
+        self.view = view
+        azimuths = None
+        if view == "goal":
+            a = self.goal_azimuth
+            if a is None or a != round(a) or int(a) % 360 not in view_azimuths(split):
+                raise ConfigError(
+                    f"learned2d: view='goal' needs the goal drawing's azimuth, a whole "
+                    f"degree among the {split!r} split's views (got {a!r})")
+            azimuths = [int(a) % 360]
         if isinstance(draws, bool) or not isinstance(draws, (int, np.integer)) or draws < 1:
             raise ConfigError(f"learned2d: draws must be an integer >= 1, got {draws!r}")
         self.draws = int(draws)
@@ -379,7 +411,7 @@ class Learned2D(RewardProvider):
         self.checkpoint = None if checkpoint is None else str(checkpoint)
         self.split = split
         self.n_points = int(n_points)
-        self.data = _EnvData(furniture.id, goal, split)
+        self.data = _EnvData(furniture.id, goal, split, azimuths)
         self._frames: dict[int, pd.DataFrame] = {}  # pair-frame templates by size
         if checkpoint is not None and not Path(checkpoint).is_file():
             raise ConfigError(f"learned2d: checkpoint {checkpoint}: no such file")
@@ -456,20 +488,23 @@ class Learned2D(RewardProvider):
     def config(self) -> dict:
         return {**super().config(), "model": self.model_name, "checkpoint": self.checkpoint,
                 "split": self.split, "n_points": self.n_points, "options": self.options,
-                "draws": self.draws, "potential": self.potential}
+                "draws": self.draws, "potential": self.potential,
+                **({"view": "goal", "goal_azimuth": self.goal_azimuth}
+                   if self.view == "goal" else {})}
 
 
 #: Reward name -> provider class.
 REWARDS: dict[str, Callable[..., RewardProvider]] = {"oracle3d": Oracle3D, "learned2d": Learned2D}
 
 
-def make_reward(name: str, furniture, *, goal=None, **kwargs) -> RewardProvider:
+def make_reward(name: str, furniture, *, goal=None, goal_azimuth=None,
+                **kwargs) -> RewardProvider:
     """A provider by name (``oracle3d`` or ``learned2d``) with its keyword options."""
     try:
         cls = REWARDS[name]
     except KeyError:
         raise UnknownNameError("reward", name, REWARDS) from None
     try:
-        return cls(furniture, goal=goal, **kwargs)
+        return cls(furniture, goal=goal, goal_azimuth=goal_azimuth, **kwargs)
     except TypeError as exc:
         raise ConfigError(f"reward {name!r}: {exc}") from None

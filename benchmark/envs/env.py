@@ -193,7 +193,8 @@ class AssembleEnv(gym.Env):
         self._goal_obs = self.goal[:, :, None] if goal_channel else self.goal
         self.reward_name = reward
         self.reward_kwargs = dict(reward_kwargs or {})
-        self.rewarder = make_reward(reward, f, goal=self.goal, **self.reward_kwargs)
+        self.rewarder = make_reward(reward, f, goal=self.goal, goal_azimuth=self.goal_azimuth,
+                                    **self.reward_kwargs)
 
         # the fixed action list: every (to, part, option), deterministic order
         specs, self._opt_of = [], []

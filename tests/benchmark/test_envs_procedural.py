@@ -189,3 +189,45 @@ def test_learned2d_logit_potential_keeps_the_ranking_and_spreads_saturated_score
         assert np.ptp(s) < 1e-3 and np.ptp(phi) > 1000 * np.ptp(s) > 0
     with pytest.raises(ConfigError, match="potential"):
         Learned2D(table, goal=env.goal, model="silhouette", potential="log")
+
+
+def test_learned2d_goal_view_scores_at_the_goal_drawings_azimuth(table, synthetic_data,
+                                                                   tmp_path):
+    """``view="goal"``: the model's only view is the goal drawing's azimuth, which the
+    environment passes on, so a state's score is the searching model's per-azimuth
+    score there; the search's max over azimuths is never below it."""
+    from benchmark import runner
+    from benchmark.rewards import Learned2D
+    from builder.errors import ConfigError
+    from builder.geometry import rng_for
+    from builder.pointcloud import sample_state
+
+    runner.run_one(synthetic_data, "conformity", "viewmatch", 0, get_budget("smoke"), "cpu",
+                   results_dir=tmp_path)
+    ckpt = str(tmp_path / "models" / "conformity__viewmatch__seed0" / "model.pt")
+    kw = {"model": "viewmatch", "checkpoint": ckpt}
+    env = AssembleEnv(table, reward="learned2d", observe=("graph",),
+                      reward_kwargs={**kw, "view": "goal"})
+    env.reset(seed=0)
+    goal = env.rewarder
+    assert goal.goal_azimuth == env.goal_azimuth == 45.0
+    np.testing.assert_array_equal(goal.data.azimuths("test"), [45])
+    assert goal.config()["view"] == "goal" and goal.config()["goal_azimuth"] == 45.0
+    search = Learned2D(table, goal=env.goal, goal_azimuth=45.0, **kw)
+    assert "view" not in search.config() and len(search.data.azimuths("test")) == 90
+    states = env.successors(env.valid_actions()[:8])
+    got = np.array([v for v, _ in goal.scores(states)])
+    for s in states:
+        search.data.put(s.id, *sample_state(table, s, 2048,
+                                            rng_for("learned2d", table.id, s.key)))
+    logits, az = search.model.azimuth_logits(search._pairs([s.id for s in states]), 1)
+    np.testing.assert_allclose(got, 1 / (1 + np.exp(-logits[:, list(az).index(45)])),
+                               rtol=1e-5)
+    best = np.array([v for v, _ in search.scores(states)])
+    assert (best >= got - 1e-6).all() and np.abs(best - got).max() > 1e-4
+    for bad, match in (({"view": "front"}, "view must be"),
+                       ({"view": "goal"}, "goal drawing's azimuth"),
+                       ({"view": "goal", "goal_azimuth": 45.5}, "whole degree"),
+                       ({"view": "goal", "goal_azimuth": 120.0}, "'test' split")):
+        with pytest.raises(ConfigError, match=match):
+            Learned2D(table, goal=env.goal, **{"model": "silhouette", **bad})
