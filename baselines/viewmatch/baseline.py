@@ -134,6 +134,9 @@ class ViewMatch(Baseline):
                            "at most the split's pairs)",
         "train_pool": "'budget': the budget caps the training pairs; 'all': epochs draw "
                       "from every training pair (default: the budget's settings)",
+        "train_azimuths": "azimuths per training pair: the drawing's own and k-1 random "
+                          "others of the split (default: the budget's; 1: the own view "
+                          "only, a model for a known view, e.g. learned2d view='goal')",
     }
 
     def __init__(self, *, seed=0, budget=None, device="cpu", options=None):
@@ -144,10 +147,13 @@ class ViewMatch(Baseline):
         self.report: dict | None = None
         self.trained_on: dict | None = None
         self.checkpoint_meta: dict | None = None
-        self.check_int_options("azimuth_step", "coarse_step", "epochs", "pairs_per_epoch")
+        self.check_int_options("azimuth_step", "coarse_step", "epochs", "pairs_per_epoch",
+                               "train_azimuths")
         self.check_choice_option("train_pool", ("budget", "all"))
         if self.opts.get("train_pool") is not None:
             self.settings = replace(self.settings, train_pool=self.opts["train_pool"])
+        if self.opts.get("train_azimuths") is not None:
+            self.settings = replace(self.settings, train_azimuths=int(self.opts["train_azimuths"]))
         self._splatter = None
 
     @property

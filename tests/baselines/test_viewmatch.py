@@ -132,13 +132,40 @@ def test_registered_and_options():
     cls = get_baseline("viewmatch")
     assert cls is ViewMatch and cls.trains
     assert set(cls.options) == {"checkpoint", "azimuth_step", "coarse_step", "epochs",
-                                "pairs_per_epoch", "train_pool"}
+                                "pairs_per_epoch", "train_pool", "train_azimuths"}
     assert set(SETTINGS) == {"smoke", "cpu", "full"}
-    for opt in ("azimuth_step", "epochs", "pairs_per_epoch"):
+    for opt in ("azimuth_step", "epochs", "pairs_per_epoch", "train_azimuths"):
         with pytest.raises(ConfigError, match=opt):
             ViewMatch(options={opt: "0"})
     assert ViewMatch(budget=SMOKE, options={"epochs": "3"}).epochs == 3
     assert ViewMatch(budget=SMOKE).epochs == SMOKE.epochs
+
+
+def test_train_azimuths_option_sets_the_views_of_each_training_pair(synthetic_data,
+                                                                      monkeypatch):
+    """``train_azimuths=1``: each training pair is splatted at its drawing's own azimuth
+    only (the default smoke settings: the own one and 2 others)."""
+    train = _small(get_task("conformity").pairs(synthetic_data, "train"), 64)
+    az_of = dict(zip(synthetic_data.views["view_id"], synthetic_data.views["azimuth"],
+                     strict=True))
+    own = {int(az_of[v]) for v in train.frame["view_id"]}
+    for k in (1, 3):
+        seen = []
+        real = Splatter.splat
+
+        def spy(self, points, normals, azimuths, seen=seen, real=real):
+            seen.append(np.array(azimuths))
+            return real(self, points, normals, azimuths)
+
+        monkeypatch.setattr(Splatter, "splat", spy)
+        m = ViewMatch(budget=SMOKE, options={"azimuth_step": "30", "train_azimuths": str(k),
+                                             "epochs": "1"})
+        m.fit(train)
+        monkeypatch.undo()
+        batches = [a for a in seen if a.shape[0] == SMOKE_SETTINGS.batch_size]
+        assert batches and all(a.shape[1] == k for a in batches)
+        assert {int(v) for a in batches for v in a[:, 0]} <= own
+        assert m.config()["settings"]["train_azimuths"] == k
 
 
 class _Redrawing:
