@@ -415,6 +415,10 @@ def _add_learned2d_args(group, *, checkpoint_help: str, option_help: str) -> Non
                             "drawing's view (default, as in the conformity tasks) or scores "
                             "at the goal drawing's own azimuth, which the environment knows "
                             "(a fraction of the cost)")
+    group.add_argument("--reward-score-floor", type=cliargs.finite_float, default=None,
+                       metavar="F", help="learned2d: scores are clipped to [F, 1 - F] before "
+                                         "a logit is taken (default 1e-9; smaller keeps the "
+                                         "margins of states the model rejects outright)")
 
 
 def _learned2d_kwargs(args) -> dict:
@@ -429,6 +433,8 @@ def _learned2d_kwargs(args) -> dict:
         kw["potential"] = args.reward_potential
     if args.reward_view != "search":
         kw["view"] = args.reward_view
+    if args.reward_score_floor is not None:
+        kw["score_floor"] = args.reward_score_floor
     if args.reward_checkpoint:
         kw["checkpoint"] = args.reward_checkpoint
     options = _parse_options(args.reward_option or [])
@@ -470,9 +476,10 @@ def _cmd_bench_env(args) -> int:
                 f"{args.reward_points or 2048} points)")
     elif (args.reward_checkpoint or args.reward_option or args.reward_draws != 1
           or args.reward_points is not None or args.reward_potential != "score"
-          or args.reward_view != "search"):
+          or args.reward_view != "search" or args.reward_score_floor is not None):
         raise ConfigError("--reward-checkpoint/--reward-option/--reward-draws/--reward-points/"
-                          "--reward-potential/--reward-view apply to --reward learned2d")
+                          "--reward-potential/--reward-view/--reward-score-floor apply to "
+                          "--reward learned2d")
     with console.status("stepping") as status:
         figures = bench_env(furniture, episodes=args.episodes, policy=args.policy,
                             reward=args.reward, n_points=args.n_points,

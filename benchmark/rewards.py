@@ -354,13 +354,21 @@ class Learned2D(RewardProvider):
         Further options of the baseline (e.g. viewmatch's ``azimuth_step``).
     draws : int
         Clouds scored per state; the potential is the sigmoid of their mean logit
-        (scores clipped to ``[1e-9, 1 - 1e-9]``). 1: the score of one cloud, as is.
+        (scores clipped to ``[score_floor, 1 - score_floor]``). 1: the score of one
+        cloud, as is.
     potential : ``"score"`` or ``"logit"``
         ``phi`` is the score in [0, 1] (the thesis') or its logit (the mean logit of
         the draws, in about [-20.7, 20.7]). The ranking of states is the same, so a
         greedy policy acts the same; a model that saturates near 1 for right and wrong
         states alike leaves step rewards of 1e-4 under ``"score"``, which the logit
         spreads to the model's own margins (what PPO's returns can see).
+    score_floor : float
+        Scores are clipped to ``[score_floor, 1 - score_floor]`` before a logit is
+        taken (in ``(0, 0.5)``; default ``1e-9``: logits within about ±20.7). Below
+        float64's resolution near 1 the upper bound is the largest float below 1
+        (logits up to about 36.7): a smaller floor keeps the model's own margins of
+        states it rejects outright, which the default floor makes one flat value (at
+        ``view="goal"`` three in four wrong successors on Ivar).
     """
 
     name = "learned2d"
@@ -382,6 +390,7 @@ class Learned2D(RewardProvider):
         options: dict | None = None,
         draws: int = 1,
         potential: str = "score",
+        score_floor: float = 1e-9,
     ):
         super().__init__(furniture, goal=goal, goal_azimuth=goal_azimuth, bonus=bonus)
 
@@ -404,6 +413,14 @@ class Learned2D(RewardProvider):
         if potential not in ("score", "logit"):
             raise ConfigError(f"learned2d: potential must be 'score' or 'logit', got {potential!r}")
         self.potential = potential
+        floor = float(score_floor) if isinstance(score_floor, (int, float, np.floating)) \
+            and not isinstance(score_floor, bool) else float("nan")
+        if not 0.0 < floor < 0.5:
+            raise ConfigError(f"learned2d: score_floor must be in (0, 0.5), got {score_floor!r}")
+        self.score_floor = floor
+        # 1 - floor rounds to 1.0 for floors below float64's spacing there: the logit of 1
+        # is infinite, so the upper bound is then the largest float below 1
+        self._score_ceiling = min(1.0 - floor, float(np.nextafter(1.0, 0.0)))
         cls = get_baseline(model)
         if not (isinstance(cls, type) and issubclass(cls, Baseline)):
             raise ConfigError(f"learned2d: {model!r} is not a conformity baseline")
@@ -476,7 +493,7 @@ class Learned2D(RewardProvider):
         scores = [self._score_draw(states, j) for j in range(self.draws)]
         if self.draws == 1 and self.potential == "score":
             return [(float(v), {"score": float(v)}) for v in scores[0]]
-        p = np.clip(scores, 1e-9, 1 - 1e-9)
+        p = np.clip(scores, self.score_floor, self._score_ceiling)
         logits = sum(np.log(p) - np.log1p(-p)) / self.draws  # mean, over draws in order
         scores = 1.0 / (1.0 + np.exp(-logits))
         extra = {"draws": self.draws} if self.draws > 1 else {}
@@ -490,7 +507,8 @@ class Learned2D(RewardProvider):
                 "split": self.split, "n_points": self.n_points, "options": self.options,
                 "draws": self.draws, "potential": self.potential,
                 **({"view": "goal", "goal_azimuth": self.goal_azimuth}
-                   if self.view == "goal" else {})}
+                   if self.view == "goal" else {}),
+                **({"score_floor": self.score_floor} if self.score_floor != 1e-9 else {})}
 
 
 #: Reward name -> provider class.

@@ -131,12 +131,14 @@ def test_bench_env_learned2d_reward_options(capsys):
     code = main(["bench-env", "--furniture", "chair_bernhard_0146", "--episodes", "1",
                  "--n-points", "64", "--assets", str(ASSETS), "--json", "--reward", "learned2d",
                  "--reward-model", "random", "--reward-points", "256",
-                 "--reward-potential", "logit", "--reward-view", "goal"])
+                 "--reward-potential", "logit", "--reward-view", "goal",
+                 "--reward-score-floor", "1e-12"])
     assert code == 0
     figures = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     # the reward's own cloud size; the observation keeps --n-points
     assert figures["env_reward_kwargs"] == {"model": "random", "n_points": 256,
-                                            "potential": "logit", "view": "goal"}
+                                            "potential": "logit", "view": "goal",
+                                            "score_floor": 1e-12}
     assert figures["env_n_points"] == 64
     code = main(["bench-env", "--furniture", "chair_bernhard_0146", "--episodes", "1",
                  "--assets", str(ASSETS), "--reward-checkpoint", "x.pt"])
@@ -146,6 +148,9 @@ def test_bench_env_learned2d_reward_options(capsys):
     assert code == 2 and "apply to --reward learned2d" in capsys.readouterr().err
     code = main(["bench-env", "--furniture", "chair_bernhard_0146", "--episodes", "1",
                  "--assets", str(ASSETS), "--reward-view", "goal"])
+    assert code == 2 and "apply to --reward learned2d" in capsys.readouterr().err
+    code = main(["bench-env", "--furniture", "chair_bernhard_0146", "--episodes", "1",
+                 "--assets", str(ASSETS), "--reward-score-floor", "1e-300"])
     assert code == 2 and "apply to --reward learned2d" in capsys.readouterr().err
 
 

@@ -231,3 +231,34 @@ def test_learned2d_goal_view_scores_at_the_goal_drawings_azimuth(table, syntheti
                        ({"view": "goal", "goal_azimuth": 120.0}, "'test' split")):
         with pytest.raises(ConfigError, match=match):
             Learned2D(table, goal=env.goal, **{"model": "silhouette", **bad})
+
+
+def test_learned2d_score_floor_keeps_the_margins_of_rejected_states(table):
+    """``score_floor``: scores are clipped to ``[floor, 1 - floor]`` before the logit; the
+    default 1e-9 makes every state the model rejects by more than ~20.7 one value, a
+    smaller floor keeps their logits (and a score of exactly 1 stays finite)."""
+    from benchmark.rewards import Learned2D
+    from builder.errors import ConfigError
+
+    env = AssembleEnv(table, observe=("graph",))
+    env.reset(seed=0)
+    states = [s for s in env.successors(env.valid_actions()[:4])]
+    margins = np.array([-50.0, -80.0, 3.0, 60.0])
+
+    class Margins:  # fixed logits per state, in the order asked
+        def predict(self, pairs):
+            return 1 / (1 + np.exp(-margins[: len(pairs.frame)]))
+
+    default = Learned2D(table, goal=env.goal, model="silhouette", potential="logit")
+    fine = Learned2D(table, goal=env.goal, model="silhouette", potential="logit",
+                     score_floor=1e-300)
+    default.model = fine.model = Margins()
+    assert "score_floor" not in default.config() and fine.config()["score_floor"] == 1e-300
+    got = np.array([v for v, _ in default.scores(states)])
+    np.testing.assert_allclose(got, [-20.723, -20.723, 3.0, 20.723], atol=1e-3)
+    got = np.array([v for v, _ in fine.scores(states)])
+    np.testing.assert_allclose(got[:3], margins[:3], rtol=1e-6)
+    assert 36 < got[3] < 37 and np.isfinite(got).all()  # 1 - 1e-300 is 1.0: the float below
+    for bad in (0, 0.5, -1e-3, True, float("nan"), "1e-9"):
+        with pytest.raises(ConfigError, match="score_floor"):
+            Learned2D(table, goal=env.goal, model="silhouette", score_floor=bad)
