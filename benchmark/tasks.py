@@ -76,9 +76,19 @@
     ``rng_for("conformity-decisions", split, F)``). Pair ids ``<F>/dec/neg/<state_id>``
     and ``<F>/dec/pos/<k:05d>``.
 
-``conformity``, ``conformity-thesis``, ``conformity-progress`` and ``conformity-decisions``
-train on ``train`` and are evaluated on ``test`` (unseen furniture); ``conformity-ivar``
-holds one furniture's states out.
+``conformity-reader``
+    ``conformity-progress``'s pairs plus negatives that differ from a positive in the
+    drawing only: per furniture F of the split, up to :data:`READER_NEGATIVES` of its
+    positive pairs whose state has two or more parts placed (a seeded choice), each
+    with the drawing of another furniture G of F's class in the split (drawn uniformly)
+    at the positive's azimuth, label 0, kind ``other_furniture`` (``furniture_id`` G,
+    ``state_furniture_id`` F; from ``rng_for("conformity-reader", split, F)``). A model
+    that ignores the drawing cannot tell them from the positives. Pair ids
+    ``<F>/read/<k:05d>``; these are in the hard tier.
+
+``conformity``, ``conformity-thesis``, ``conformity-progress``, ``conformity-decisions``
+and ``conformity-reader`` train on ``train`` and are evaluated on ``test`` (unseen
+furniture); ``conformity-ivar`` holds one furniture's states out.
 """
 
 from __future__ import annotations
@@ -422,6 +432,60 @@ class ConformityDecisions(ConformityProgress):
         return pd.concat(parts, ignore_index=True)
 
 
+#: Drawing-swap negatives per furniture and split in :class:`ConformityReader`.
+READER_NEGATIVES = 64
+
+
+class ConformityReader(ConformityProgress):
+    """``conformity-progress`` plus its correct states with another furniture's drawing
+    (module docstring)."""
+
+    name = "conformity-reader"
+    description = (
+        "conformity-progress's pairs plus, per furniture, correct states of two or more "
+        "parts with the drawing of another furniture of the class at the same azimuth "
+        "(negatives only a reader of the drawing scores): correct so far?"
+    )
+
+    def build(self, data: BenchmarkData, split: str) -> pd.DataFrame:
+        by_furniture = self._views_by_furniture(data, split)
+        parts = self._progress_parts(data.states, split, by_furniture)
+        if not parts:
+            raise DatasetError(f"{data.root}: task {self.name!r}: no furniture of split "
+                               f"{split!r} with both correct and misassembled states")
+        views = data.views[data.views["split"] == split]
+        view_at = {(f, int(a)): v for f, a, v in sorted(zip(
+            views["furniture_id"], views["azimuth"], views["view_id"], strict=True))}
+        az_of = dict(zip(views["view_id"], views["azimuth"].astype(int), strict=True))
+        by_class: dict[str, list[str]] = {}
+        for p in parts:
+            by_class.setdefault(p["class"].iloc[0], []).append(p["furniture_id"].iloc[0])
+        placed = data.states.set_index("state_id")["n_placed"]
+        out = list(parts)
+        for p in parts:
+            f, cls = p["furniture_id"].iloc[0], p["class"].iloc[0]
+            others = np.array(sorted(g for g in by_class[cls] if g != f))
+            # a lone part matches many drawings: only states of two or more parts
+            pos = p[(p["label"] == 1) & (placed.loc[p["state_id"]].to_numpy() >= 2)]
+            if not len(others) or not len(pos):
+                continue
+            rng = rng_for("conformity-reader", split, f)
+            k = min(len(pos), READER_NEGATIVES)
+            pick = pos.iloc[np.sort(rng.choice(len(pos), k, replace=False))]
+            drawn = others[rng.integers(0, len(others), k)]
+            # the other furniture's view at the positive's azimuth: only the drawing differs
+            vid = [view_at.get((g, az_of[v])) or by_furniture[g][0]
+                   for g, v in zip(drawn, pick["view_id"], strict=True)]
+            out.append(pd.DataFrame({
+                "pair_id": [f"{f}/read/{j:05d}" for j in range(k)], "split": split,
+                "furniture_id": drawn, "class": cls, "state_furniture_id": f, **_NO_DIFFICULTY,
+                "view_id": vid, "state_id": pick["state_id"].to_numpy(str),
+                "label": np.zeros(k, np.int8), "negative_kind": "other_furniture",
+                "hard": True,
+            }))
+        return pd.concat(out, ignore_index=True)
+
+
 CONFORMITY = register_task(Conformity())
 CONFORMITY_THESIS = register_task(ConformityThesis())
 #: The thesis' reward-model data: Ivar's own states (``assembly-thesis`` trains on it).
@@ -430,3 +494,5 @@ CONFORMITY_IVAR = register_task(OwnStates("conformity-ivar", "chair_ivar_0668"))
 CONFORMITY_PROGRESS = register_task(ConformityProgress())
 #: The same with the attaches an agent chooses among (a reward model that ranks them).
 CONFORMITY_DECISIONS = register_task(ConformityDecisions())
+#: The same with negatives that differ from a positive in the drawing only.
+CONFORMITY_READER = register_task(ConformityReader())

@@ -92,6 +92,47 @@ def test_progress_pairing(synthetic_data, synthetic_root, monkeypatch):
     assert set(small["state_id"]) <= set(st.index[st["split"] == "test"])
 
 
+def test_reader_pairing(synthetic_data, synthetic_root, monkeypatch):
+    """conformity-reader: conformity-progress's pairs, plus per furniture up to
+    READER_NEGATIVES of its positive states of two or more parts, each with another
+    furniture's drawing of the same class and azimuth, label 0; seeded."""
+    from benchmark import tasks
+
+    st = synthetic_data.states.set_index("state_id")
+    vw = synthetic_data.views.set_index("view_id")
+    for split in ("train", "test"):
+        f = get_task("conformity-reader").pairs(synthetic_data, split).frame
+        base = get_task("conformity-progress").pairs(synthetic_data, split).frame
+        assert f["pair_id"].is_unique
+        is_read = f["pair_id"].str.contains("/read/").to_numpy()
+        pd.testing.assert_frame_equal(f[~is_read].reset_index(drop=True),
+                                      base.reset_index(drop=True))
+        read = f[is_read]
+        assert len(read)
+        assert (read["label"] == 0).all() and (read["negative_kind"] == "other_furniture").all()
+        assert (read["furniture_id"] != read["state_furniture_id"]).all()
+        assert (vw.loc[read["view_id"], "furniture_id"].to_numpy() == read["furniture_id"]).all()
+        assert (vw.loc[read["view_id"], "split"] == split).all()
+        assert (st.loc[read["state_id"], "furniture_id"].to_numpy()
+                == read["state_furniture_id"]).all()
+        assert (st.loc[read["state_id"], "kind"] != "misassembled").all()
+        assert (st.loc[read["state_id"], "n_placed"] >= 2).all()
+        cls_of = synthetic_data.states.groupby("furniture_id")["class"].first()
+        assert (cls_of.loc[read["furniture_id"]].to_numpy()
+                == cls_of.loc[read["state_furniture_id"]].to_numpy()).all()
+        # only the drawing differs from a positive of the state's own furniture
+        pos = base[base["label"] == 1]
+        own = set(zip(pos["state_id"], vw.loc[pos["view_id"], "azimuth"], strict=True))
+        assert set(zip(read["state_id"], vw.loc[read["view_id"], "azimuth"], strict=True)) <= own
+        assert (read.groupby("state_furniture_id").size() <= tasks.READER_NEGATIVES).all()
+    again = get_task("conformity-reader").pairs(BenchmarkData(synthetic_root), "test").frame
+    pd.testing.assert_frame_equal(f, again)
+    monkeypatch.setattr(tasks, "READER_NEGATIVES", 2)
+    small = tasks.ConformityReader().build(BenchmarkData(synthetic_root), "test")
+    assert (small[small["pair_id"].str.contains("/read/")]
+            .groupby("state_furniture_id").size() <= 2).all()
+
+
 def test_unknown_split(synthetic_data):
     with pytest.raises(Exception, match="did you mean 'test'"):
         get_task("conformity").pairs(synthetic_data, "tests")
