@@ -59,6 +59,7 @@ evaluate candidate actions without side effects (:meth:`AssembleEnv.peek`).
 from __future__ import annotations
 
 import abc
+import inspect
 from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -522,7 +523,12 @@ def make_reward(name: str, furniture, *, goal=None, goal_azimuth=None,
         cls = REWARDS[name]
     except KeyError:
         raise UnknownNameError("reward", name, REWARDS) from None
+    # a provider added to REWARDS before providers were told the goal's azimuth may not
+    # take it: it gets it only if its constructor does
+    params = inspect.signature(cls).parameters
+    if "goal_azimuth" in params or any(p.kind is p.VAR_KEYWORD for p in params.values()):
+        kwargs["goal_azimuth"] = goal_azimuth
     try:
-        return cls(furniture, goal=goal, goal_azimuth=goal_azimuth, **kwargs)
+        return cls(furniture, goal=goal, **kwargs)
     except TypeError as exc:
         raise ConfigError(f"reward {name!r}: {exc}") from None

@@ -262,3 +262,30 @@ def test_learned2d_score_floor_keeps_the_margins_of_rejected_states(table):
     for bad in (0, 0.5, -1e-3, True, float("nan"), "1e-9"):
         with pytest.raises(ConfigError, match="score_floor"):
             Learned2D(table, goal=env.goal, model="silhouette", score_floor=bad)
+
+
+def test_reward_providers_get_the_goal_azimuth_if_they_take_it(table, monkeypatch):
+    """The environment tells providers its goal drawing's azimuth; a provider whose
+    constructor does not take it (one written before) is built without it."""
+    from benchmark import rewards
+
+    class Old(rewards.RewardProvider):  # the constructor providers had before
+        name = "old"
+
+        def __init__(self, furniture, *, goal=None, bonus=1.0):
+            super().__init__(furniture, goal=goal, bonus=bonus)
+
+        def _score(self, states):
+            return [(float(s.n_placed), {}) for s in states]
+
+    class New(Old):
+        def __init__(self, furniture, **kwargs):
+            rewards.RewardProvider.__init__(self, furniture, **kwargs)
+
+    monkeypatch.setitem(rewards.REWARDS, "old", Old)
+    monkeypatch.setitem(rewards.REWARDS, "new", New)
+    old = AssembleEnv(table, reward="old", observe=("graph",), goal_azimuth=30.0)
+    new = AssembleEnv(table, reward="new", observe=("graph",), goal_azimuth=30.0)
+    assert old.rewarder.goal_azimuth is None and new.rewarder.goal_azimuth == 30.0
+    old.reset(seed=0)
+    assert old.potential == 1.0
