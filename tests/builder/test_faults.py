@@ -299,8 +299,14 @@ def test_concurrent_build_is_refused(tmp_path, mark, clean):
     root = out / "assembly2d" / TAG
     first = _start(out, "--limit", "4", "--workers", "1", mark=mark)
     assert _wait_for(lambda: (root / ".build" / "units").is_dir())
-    second = _build(out, "--limit", "4", "--workers", "1", mark=mark)
-    assert first.poll() is None, "the first build ended before the second could race it"
+    # the first build holds its lock but is stopped while the second tries: on a loaded
+    # machine it could otherwise end before the second process has started up
+    os.killpg(first.pid, signal.SIGSTOP)
+    try:
+        second = _build(out, "--limit", "4", "--workers", "1", mark=mark)
+        assert first.poll() is None, "the first build ended before the second could race it"
+    finally:
+        os.killpg(first.pid, signal.SIGCONT)
     _refused(second, root)
     assert "another build" in second.stderr
     assert first.wait(timeout=600) == 0, first.stderr.read()
