@@ -140,18 +140,11 @@ def test_bench_env_learned2d_reward_options(capsys):
                                             "potential": "logit", "view": "goal",
                                             "score_floor": 1e-12}
     assert figures["env_n_points"] == 64
-    code = main(["bench-env", "--furniture", "chair_bernhard_0146", "--episodes", "1",
-                 "--assets", str(ASSETS), "--reward-checkpoint", "x.pt"])
-    assert code == 2 and "apply to --reward learned2d" in capsys.readouterr().err
-    code = main(["bench-env", "--furniture", "chair_bernhard_0146", "--episodes", "1",
-                 "--assets", str(ASSETS), "--reward-points", "512"])
-    assert code == 2 and "apply to --reward learned2d" in capsys.readouterr().err
-    code = main(["bench-env", "--furniture", "chair_bernhard_0146", "--episodes", "1",
-                 "--assets", str(ASSETS), "--reward-view", "goal"])
-    assert code == 2 and "apply to --reward learned2d" in capsys.readouterr().err
-    code = main(["bench-env", "--furniture", "chair_bernhard_0146", "--episodes", "1",
-                 "--assets", str(ASSETS), "--reward-score-floor", "1e-300"])
-    assert code == 2 and "apply to --reward learned2d" in capsys.readouterr().err
+    for option in (["--reward-checkpoint", "x.pt"], ["--reward-points", "512"],
+                   ["--reward-view", "goal"], ["--reward-score-floor", "1e-300"]):
+        code = main(["bench-env", "--furniture", "chair_bernhard_0146", "--episodes", "1",
+                     "--assets", str(ASSETS), *option])
+        assert code == 2 and "apply to --reward learned2d" in capsys.readouterr().err, option
 
 
 @pytest.mark.slow
