@@ -473,7 +473,8 @@ def _cmd_bench_env(args) -> int:
     if args.reward == "learned2d":
         reward_kwargs = _learned2d_kwargs(args)
         what = (f"learned2d ({args.reward_model}, {args.reward_draws} draw(s) of "
-                f"{args.reward_points or 2048} points)")
+                f"{args.reward_points or 2048} points"
+                f"{', at the goal view' if args.reward_view == 'goal' else ''})")
     elif (args.reward_checkpoint or args.reward_option or args.reward_draws != 1
           or args.reward_points is not None or args.reward_potential != "score"
           or args.reward_view != "search" or args.reward_score_floor is not None):
