@@ -78,6 +78,8 @@ from builder.pointcloud import sample_state
 
 #: Potentials kept per provider (states are small keys; clouds are not kept).
 CACHE_STATES = 200_000
+#: ``Learned2D``'s default score floor: logits within about ±20.7.
+SCORE_FLOOR = 1e-9
 
 
 class RewardProvider(abc.ABC):
@@ -391,7 +393,7 @@ class Learned2D(RewardProvider):
         options: dict | None = None,
         draws: int = 1,
         potential: str = "score",
-        score_floor: float = 1e-9,
+        score_floor: float = SCORE_FLOOR,
     ):
         super().__init__(furniture, goal=goal, goal_azimuth=goal_azimuth, bonus=bonus)
 
@@ -509,7 +511,7 @@ class Learned2D(RewardProvider):
                 "draws": self.draws, "potential": self.potential,
                 **({"view": "goal", "goal_azimuth": self.goal_azimuth}
                    if self.view == "goal" else {}),
-                **({"score_floor": self.score_floor} if self.score_floor != 1e-9 else {})}
+                **({"score_floor": self.score_floor} if self.score_floor != SCORE_FLOOR else {})}
 
 
 #: Reward name -> provider class.

@@ -334,6 +334,11 @@ class ConformityProgress(Task):
 
     def build(self, data: BenchmarkData, split: str) -> pd.DataFrame:
         parts = self._progress_parts(data.states, split, self._views_by_furniture(data, split))
+        return self._frame(parts, data, split)
+
+    def _frame(self, parts: list[pd.DataFrame], data: BenchmarkData,
+               split: str) -> pd.DataFrame:
+        """The task's pairs from its per-furniture parts; refuses a split without any."""
         if not parts:
             raise DatasetError(f"{data.root}: task {self.name!r}: no furniture of split "
                                f"{split!r} with both correct and misassembled states")
@@ -426,10 +431,7 @@ class ConformityDecisions(ConformityProgress):
                 neg_pair_ids=[f"{f}/dec/neg/{s}" for s in sid],
                 neg_hard=(neg["n_placed"] == neg["n_parts"]).to_numpy(),
                 pos_prefix=f"{f}/dec/pos"))
-        if not parts:
-            raise DatasetError(f"{data.root}: task {self.name!r}: no furniture of split "
-                               f"{split!r} with both correct and misassembled states")
-        return pd.concat(parts, ignore_index=True)
+        return self._frame(parts, data, split)
 
 
 #: Drawing-swap negatives per furniture and split in :class:`ConformityReader`.
@@ -450,13 +452,10 @@ class ConformityReader(ConformityProgress):
     def build(self, data: BenchmarkData, split: str) -> pd.DataFrame:
         by_furniture = self._views_by_furniture(data, split)
         parts = self._progress_parts(data.states, split, by_furniture)
-        if not parts:
-            raise DatasetError(f"{data.root}: task {self.name!r}: no furniture of split "
-                               f"{split!r} with both correct and misassembled states")
         views = data.views[data.views["split"] == split]
-        view_at = {(f, int(a)): v for f, a, v in sorted(zip(
-            views["furniture_id"], views["azimuth"], views["view_id"], strict=True))}
         az_of = dict(zip(views["view_id"], views["azimuth"].astype(int), strict=True))
+        # by_furniture lists views by (azimuth, view id): an azimuth's last view wins
+        view_at = {(g, az_of[v]): v for g, vs in by_furniture.items() for v in vs}
         by_class: dict[str, list[str]] = {}
         for p in parts:
             by_class.setdefault(p["class"].iloc[0], []).append(p["furniture_id"].iloc[0])
@@ -483,7 +482,7 @@ class ConformityReader(ConformityProgress):
                 "label": np.zeros(k, np.int8), "negative_kind": "other_furniture",
                 "hard": True,
             }))
-        return pd.concat(out, ignore_index=True)
+        return self._frame(out, data, split)
 
 
 CONFORMITY = register_task(Conformity())
