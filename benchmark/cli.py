@@ -475,9 +475,9 @@ def _cmd_bench_env(args) -> int:
         what = (f"learned2d ({args.reward_model}, {args.reward_draws} draw(s) of "
                 f"{args.reward_points or 2048} points"
                 f"{', at the goal view' if args.reward_view == 'goal' else ''})")
-    elif (args.reward_checkpoint or args.reward_option or args.reward_draws != 1
-          or args.reward_points is not None or args.reward_potential != "score"
-          or args.reward_view != "search" or args.reward_score_floor is not None):
+    # _learned2d_kwargs holds only what differs from the defaults (and the model); the
+    # options are checked first so that a malformed one gets this error, not its own
+    elif args.reward_option or set(_learned2d_kwargs(args)) - {"model"}:
         raise ConfigError("--reward-checkpoint/--reward-option/--reward-draws/--reward-points/"
                           "--reward-potential/--reward-view/--reward-score-floor apply to "
                           "--reward learned2d")
