@@ -25,6 +25,8 @@ EXAMPLES = """
   python -m benchmark leaderboard --format md                 # the table for a paper
   python -m benchmark score --task conformity --predictions preds.csv --results results
   python -m benchmark list                                    # tasks, baselines, options
+  python -m benchmark rank-decisions --reward learned2d --furniture chair_ivar_0668
+                                              # where a reward ranks a wrong attach first
   python -m benchmark -q evaluate --budget smoke              # warnings and tables only
 """
 
@@ -443,6 +445,97 @@ def _learned2d_kwargs(args) -> dict:
     return kw
 
 
+def _add_env_args(p, *, episodes: int, episodes_help: str) -> None:
+    """The options of the commands that run :class:`benchmark.envs.AssembleEnv` directly."""
+    p.add_argument("--furniture", metavar="IDS", default=None,
+                   help="comma-separated ids (default: the 16 version-1 furniture)")
+    p.add_argument("--episodes", type=cliargs.int_range(1, 100_000), default=episodes,
+                   help=episodes_help)
+    p.add_argument("--reward", choices=["oracle3d", "learned2d"], default="oracle3d")
+    _add_learned2d_args(p, checkpoint_help="trained weights of a --reward-model that trains",
+                        option_help="an option of the --reward-model (repeatable)")
+    p.add_argument("--n-points", type=cliargs.int_range(16, 1 << 20), default=2048,
+                   help="observed cloud size (16 to 1048576)")
+    p.add_argument("--assets", metavar="DIR", default=None)
+    p.add_argument("--json", action="store_true", help="last output line: one JSON object")
+
+
+def _env_furniture(args, default: tuple[str, ...]) -> list:
+    """The environment commands' ``--furniture`` (comma-separated ids) loaded."""
+    # lazy: the environment (renderer, physics) only when an assembly task runs
+    from benchmark.envs import load
+
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
+    from builder import assets as assets_mod
+
+    ids = [s.strip() for s in args.furniture.split(",") if s.strip()] if args.furniture \
+        else list(default)
+    root = assets_mod.resolve(args.assets, required=False)  # procedural ids need none
+    return [load(i, root) for i in ids]
+
+
+def _env_reward(args) -> tuple[dict | None, str]:
+    """The environment commands' ``--reward`` options: provider kwargs and a title."""
+    if args.reward == "learned2d":
+        return _learned2d_kwargs(args), (
+            f"learned2d ({args.reward_model}, {args.reward_draws} draw(s) of "
+            f"{args.reward_points or 2048} points"
+            f"{', at the goal view' if args.reward_view == 'goal' else ''})")
+    # _learned2d_kwargs holds only what differs from the defaults (and the model); the
+    # options are checked first so that a malformed one gets this error, not its own
+    if args.reward_option or set(_learned2d_kwargs(args)) - {"model"}:
+        raise ConfigError("--reward-checkpoint/--reward-option/--reward-draws/--reward-points/"
+                          "--reward-potential/--reward-view/--reward-score-floor apply to "
+                          "--reward learned2d")
+    return None, args.reward
+
+
+def _cmd_rank_decisions(args) -> int:
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
+    from rich.console import Console
+
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
+    from rich.table import Table
+
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
+    from benchmark.decision_ranks import rank_decisions
+
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
+    from builder import bench
+
+    furniture = _env_furniture(args, bench.V1_FURNITURE)
+    reward_kwargs, what = _env_reward(args)
+    console = Console(stderr=True)
+    with console.status("walking correct assemblies") as status:
+        figures = rank_decisions(furniture, episodes=args.episodes, reward=args.reward,
+                                 n_points=args.n_points, reward_kwargs=reward_kwargs,
+                                 progress=lambda fid: status.update(f"done {fid}"))
+    table = Table(title=f"Right attaches ranked by {what}, {args.episodes} correct "
+                        "assemblies each (win: greedy picks a right attach)")
+    for col in ("furniture", "parts", "decisions", "valid", "win rate", "MRR",
+                "median margin", "episodes won", "win by parts placed"):
+        table.add_column(col, justify="left" if col in ("furniture", "win by parts placed")
+                         else "right")
+
+    def row(name, r, **kw):
+        margin = "" if r["median_margin"] is None else f"{r['median_margin']:.3g}"
+        table.add_row(name, str(r.get("parts", "")), str(r["decisions"]),
+                      f"{r['median_valid']:g}", f"{r['win_rate']:.3f}",
+                      f"{r['mean_reciprocal_rank']:.3f}", margin, f"{r['episodes_won']:.2f}",
+                      " ".join(f"{v:.2f}" for v in r.get("by_step", {}).values()), **kw)
+
+    for fid, r in figures["per_furniture"].items():
+        if r["decisions"]:
+            row(fid, r)
+    if figures["all"]["decisions"]:
+        row("all", figures["all"], style="bold")
+    out = sys.stderr if args.json else sys.stdout
+    Console(file=out, width=None if out.isatty() else 160).print(table)
+    if args.json:
+        print(json.dumps(figures, sort_keys=True))
+    return 0
+
+
 def _cmd_bench_env(args) -> int:
     # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from rich.console import Console
@@ -453,34 +546,13 @@ def _cmd_bench_env(args) -> int:
     # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from benchmark.envbench import bench_env
 
-    # lazy: the environment (renderer, physics) only when an assembly task runs
-    from benchmark.envs import load
-
-    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
-    from builder import assets as assets_mod
-
     # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from builder import bench
 
     cpu = bench.single_core()
-    ids = [s.strip() for s in args.furniture.split(",") if s.strip()] if args.furniture \
-        else list(bench.V1_FURNITURE)
-    root = assets_mod.resolve(args.assets, required=False)  # procedural ids need none
+    furniture = _env_furniture(args, bench.V1_FURNITURE)
     console = Console(stderr=True)
-    furniture = [load(i, root) for i in ids]
-    reward_kwargs = None
-    what = args.reward
-    if args.reward == "learned2d":
-        reward_kwargs = _learned2d_kwargs(args)
-        what = (f"learned2d ({args.reward_model}, {args.reward_draws} draw(s) of "
-                f"{args.reward_points or 2048} points"
-                f"{', at the goal view' if args.reward_view == 'goal' else ''})")
-    # _learned2d_kwargs holds only what differs from the defaults (and the model); the
-    # options are checked first so that a malformed one gets this error, not its own
-    elif args.reward_option or set(_learned2d_kwargs(args)) - {"model"}:
-        raise ConfigError("--reward-checkpoint/--reward-option/--reward-draws/--reward-points/"
-                          "--reward-potential/--reward-view/--reward-score-floor apply to "
-                          "--reward learned2d")
+    reward_kwargs, what = _env_reward(args)
     with console.status("stepping") as status:
         figures = bench_env(furniture, episodes=args.episodes, policy=args.policy,
                             reward=args.reward, n_points=args.n_points,
@@ -604,19 +676,15 @@ def parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_score)
 
     p = sub.add_parser("bench-env", help="time the assembly environment's steps on one core")
-    p.add_argument("--furniture", metavar="IDS", default=None,
-                   help="comma-separated ids (default: the 16 version-1 furniture)")
-    p.add_argument("--episodes", type=cliargs.int_range(1, 100_000), default=10,
-                   help="per furniture (the first is cold)")
+    _add_env_args(p, episodes=10, episodes_help="per furniture (the first is cold)")
     p.add_argument("--policy", choices=["random", "greedy"], default="random")
-    p.add_argument("--reward", choices=["oracle3d", "learned2d"], default="oracle3d")
-    _add_learned2d_args(p, checkpoint_help="trained weights of a --reward-model that trains",
-                        option_help="an option of the --reward-model (repeatable)")
-    p.add_argument("--n-points", type=cliargs.int_range(16, 1 << 20), default=2048,
-                   help="observed cloud size (16 to 1048576)")
-    p.add_argument("--assets", metavar="DIR", default=None)
-    p.add_argument("--json", action="store_true", help="last output line: one JSON object")
     p.set_defaults(func=_cmd_bench_env)
+
+    p = sub.add_parser("rank-decisions",
+                       help="how a reward ranks the right attaches along correct assemblies")
+    _add_env_args(p, episodes=5,
+                  episodes_help="correct assemblies walked per furniture (default 5)")
+    p.set_defaults(func=_cmd_rank_decisions)
 
     p = sub.add_parser("list", help="registered tasks and baselines")
     p.set_defaults(func=_cmd_list)

@@ -433,6 +433,12 @@ class AssembleEnv(gym.Env):
         """``(k,) int64`` valid action indices, ascending."""
         return np.array(sorted(self._valid), np.int64)
 
+    def correct_actions(self) -> np.ndarray:
+        """``(k,) int64`` the valid actions that place a part at one of its slots in the
+        goal, ascending: from a correct state, the attaches that keep it correct (what
+        ``info["wrong_connections"]`` counts the others of)."""
+        return np.array(sorted(i for i, v in self._valid.items() if v[3]), np.int64)
+
     @property
     def state(self) -> AssemblyState:
         """The current state, as the dataset represents it."""

@@ -1,0 +1,171 @@
+"""How a reward ranks right attaches among wrong ones (``python -m benchmark rank-decisions``).
+
+An episode's success needs the reward to put a right attach first at *every* step: one
+step of greedy among ``k`` valid attaches is won only if no wrong one scores above the
+best right one. Success and correct connections say that it went wrong, not where nor by
+how much. This walks correct assemblies (teacher forcing) and, at each state, ranks all
+valid attaches by the reward greedy uses (:meth:`benchmark.envs.AssembleEnv.peek`):
+
+* ``win``: the probability that greedy (ties within its tolerance drawn at random) picks
+  a right attach here; 1 when the best right one is strictly above every wrong one.
+* ``rank``: 1 + the number of wrong attaches scored above the best right one.
+* ``margin``: the best right attach's reward minus the best wrong one's (> 0: won).
+
+The walk then takes the best-rewarded right attach (greedy's choice if it were told which
+attaches are right; ties drawn with ``rng_for("rank-decisions", furniture, episode)``),
+so an episode whose every decision is won is an episode greedy completes, and the
+product of an episode's ``win`` is greedy's chance of completing it along that path.
+Episodes differ by the environment's seed (which draws the observed and the reward's
+clouds) and the draws among ties.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from builder.geometry import rng_for
+
+#: Rewards within this of the best count as ties (greedy's tolerance).
+TIE = 1e-9
+
+
+def rank_step(rewards: np.ndarray, right: np.ndarray, tie: float = TIE) -> dict:
+    """One decision: greedy's odds of a right attach among all valid ones.
+
+    Parameters
+    ----------
+    rewards : (k,) float64
+        Reward of each valid attach.
+    right : (k,) bool
+        Which attaches keep the assembly correct (at least one).
+
+    Returns
+    -------
+    decision : dict
+        ``win`` (float in [0, 1]), ``rank`` (int >= 1), ``margin`` (float; ``inf``
+        without a wrong attach), ``n_valid``, ``n_right``.
+    """
+    rewards = np.asarray(rewards, np.float64)
+    right = np.asarray(right, bool)
+    if rewards.shape != right.shape or not right.any():
+        raise ValueError("rank_step: one reward and one flag per attach, at least one right")
+    best = float(rewards.max())
+    top = rewards >= best - tie
+    best_right = float(rewards[right].max())
+    wrong = rewards[~right]
+    return {
+        "win": float(top[right].sum() / top.sum()),
+        "rank": int(1 + (wrong > best_right + tie).sum()),
+        "margin": float(best_right - wrong.max()) if len(wrong) else float("inf"),
+        "n_valid": int(len(rewards)),
+        "n_right": int(right.sum()),
+    }
+
+
+def _summary(decisions: list[dict], episodes: list[list[dict]]) -> dict:
+    win = np.array([d["win"] for d in decisions], np.float64)
+    rank = np.array([d["rank"] for d in decisions], np.float64)
+    margin = np.array([d["margin"] for d in decisions], np.float64)
+    finite = margin[np.isfinite(margin)]
+    ep_win = [float(np.prod([d["win"] for d in e])) for e in episodes if e]
+    return {
+        "decisions": len(decisions),
+        "win_rate": round(float(win.mean()), 4) if len(win) else None,
+        "mean_reciprocal_rank": round(float((1.0 / rank).mean()), 4) if len(rank) else None,
+        "median_rank": float(np.median(rank)) if len(rank) else None,
+        "median_margin": round(float(np.median(finite)), 4) if len(finite) else None,
+        "median_valid": float(np.median([d["n_valid"] for d in decisions])) if decisions
+        else None,
+        "episodes_won": round(float(np.mean([p == 1.0 for p in ep_win])), 4) if ep_win
+        else None,
+        "greedy_success_expected": round(float(np.mean(ep_win)), 4) if ep_win else None,
+    }
+
+
+def rank_decisions(
+    furniture: Sequence,
+    *,
+    episodes: int = 5,
+    reward: str = "oracle3d",
+    n_points: int = 2048,
+    reward_kwargs: dict | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> dict:
+    """Rank every decision of ``episodes`` correct assemblies per furniture.
+
+    Parameters
+    ----------
+    furniture : sequence of Furniture
+    episodes : int
+        Correct assemblies walked per furniture (environment seeds ``0 .. episodes-1``).
+    reward : str
+        The environment's reward (``oracle3d`` or ``learned2d``).
+    n_points : int
+        Observed cloud size (the reward's own cloud is set by ``reward_kwargs``).
+    reward_kwargs : dict, optional
+        Options of the reward provider, as :class:`benchmark.envs.AssembleEnv` takes them.
+
+    Returns
+    -------
+    figures : dict
+        :func:`_summary`'s figures over every decision (``all``), per furniture
+        (``per_furniture``: id -> the same, plus ``by_step``: the win rate at each
+        number of parts placed before the decision, and ``dead_ends``: walks that met a
+        state without a right attach), and the settings.
+    """
+    # lazy: the environment (renderer, physics) only when an assembly task runs
+    from benchmark.envs import AssembleEnv
+
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    every: list[dict] = []
+    every_ep: list[list[dict]] = []
+    per: dict[str, dict] = {}
+    for f in furniture:
+        env = AssembleEnv(f, reward=reward, n_points=n_points, reward_kwargs=reward_kwargs)
+        eps: list[list[dict]] = []
+        dead = 0
+        for ep in range(episodes):
+            rng = rng_for("rank-decisions", f.id, ep)
+            env.reset(seed=ep)
+            walk: list[dict] = []
+            while len(env.state.placed) < f.n_parts:
+                valid = env.valid_actions()
+                right = np.isin(valid, env.correct_actions())
+                if not right.any():
+                    dead += 1
+                    break
+                rewards = env.peek(valid)
+                d = rank_step(rewards, right)
+                d["placed"] = len(env.state.placed)
+                walk.append(d)
+                r = rewards[right]
+                pick = valid[right][r >= r.max() - TIE]
+                env.step(int(pick[0] if len(pick) == 1 else rng.choice(pick)))
+            eps.append(walk)
+        env.close()
+        flat = [d for e in eps for d in e]
+        steps = sorted({d["placed"] for d in flat})
+        per[f.id] = {
+            **_summary(flat, eps),
+            "parts": f.n_parts,
+            "dead_ends": dead,
+            "by_step": {str(s): round(float(np.mean([d["win"] for d in flat
+                                                      if d["placed"] == s])), 4)
+                        for s in steps},
+        }
+        every += flat
+        every_ep += eps
+        if progress is not None:
+            progress(f.id)
+    return {
+        "all": _summary(every, every_ep),
+        "per_furniture": per,
+        "episodes": episodes,
+        "reward": reward,
+        "reward_kwargs": dict(reward_kwargs or {}),
+        "n_points": n_points,
+        "tie": TIE,
+    }

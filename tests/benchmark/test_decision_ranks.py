@@ -1,0 +1,76 @@
+"""Ranking the right attaches of correct assemblies (``benchmark.decision_ranks``)."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from benchmark.cli import main
+from benchmark.decision_ranks import rank_decisions, rank_step
+from benchmark.envs import AssembleEnv, load
+
+SHARED = Path(__file__).resolve().parents[2] / ".." / "shared" / "assets" / "ikea-furniture"
+ASSETS = Path(os.environ.get("ASSEMBLY2D_ASSETS") or SHARED)
+needs_assets = pytest.mark.skipif(
+    not (ASSETS / "chair_ivar_0668.xml").is_file(),
+    reason=f"IKEA assets not found at {ASSETS} (set ASSEMBLY2D_ASSETS)",
+)
+
+
+def test_rank_step_counts_wrong_attaches_above_the_best_right_one():
+    right = np.array([False, True, False, True])
+    won = rank_step(np.array([0.1, 0.9, 0.3, 0.2]), right)
+    assert won == {"win": 1.0, "rank": 1, "margin": pytest.approx(0.6), "n_valid": 4,
+                   "n_right": 2}
+    lost = rank_step(np.array([0.8, 0.5, 0.7, 0.2]), right)
+    assert (lost["win"], lost["rank"], lost["margin"]) == (0.0, 3, pytest.approx(-0.3))
+    tied = rank_step(np.array([0.5, 0.5, 0.1, 0.5]), right)  # greedy draws among 3 ties
+    assert tied["win"] == pytest.approx(2 / 3) and tied["rank"] == 1
+    alone = rank_step(np.array([0.2]), np.array([True]))
+    assert alone["win"] == 1.0 and alone["margin"] == float("inf")
+    with pytest.raises(ValueError, match="at least one right"):
+        rank_step(np.array([0.1, 0.2]), np.array([False, False]))
+
+
+@needs_assets
+def test_correct_actions_are_the_attaches_that_keep_the_assembly_correct():
+    env = AssembleEnv(load("chair_bernhard_0146", ASSETS), n_points=64, goal_size=64)
+    env.reset(seed=0)
+    valid, right = env.valid_actions(), env.correct_actions()
+    assert 0 < len(right) < len(valid) and np.isin(right, valid).all()
+    for a in valid:
+        env.reset(seed=0)
+        info = env.step(int(a))[-1]
+        assert info["wrong_connections"] == (0 if a in right else 1), a
+
+
+@needs_assets
+def test_oracle_wins_every_decision_and_silhouette_loses_ivars_last_rail():
+    ivar = load("chair_ivar_0668", ASSETS)
+    oracle = rank_decisions([ivar], episodes=1, n_points=64)
+    assert oracle["all"]["win_rate"] == 1.0 and oracle["all"]["episodes_won"] == 1.0
+    # the outline cannot see the last rail turned by 270 degrees (the thesis' failure)
+    sil = rank_decisions([ivar], episodes=1, n_points=64, reward="learned2d",
+                         reward_kwargs={"model": "silhouette"})
+    r = sil["per_furniture"]["chair_ivar_0668"]
+    assert r["decisions"] == 4 and r["by_step"] == {"1": 1.0, "2": 1.0, "3": 1.0, "4": 0.0}
+    assert r["episodes_won"] == 0.0 and r["greedy_success_expected"] == 0.0
+    assert r["mean_reciprocal_rank"] < 1.0
+
+
+@needs_assets
+def test_rank_decisions_command(capsys):
+    code = main(["rank-decisions", "--furniture", "chair_bernhard_0146", "--episodes", "2",
+                 "--n-points", "64", "--assets", str(ASSETS), "--json"])
+    assert code == 0
+    out = capsys.readouterr().out.strip().splitlines()
+    fig = json.loads(out[-1])
+    assert fig["all"]["decisions"] == 4 and fig["all"]["win_rate"] == 1.0
+    assert fig["per_furniture"]["chair_bernhard_0146"]["parts"] == 3
+    code = main(["rank-decisions", "--furniture", "chair_bernhard_0146", "--assets",
+                 str(ASSETS), "--reward-view", "goal"])
+    assert code == 2 and "apply to --reward learned2d" in capsys.readouterr().err
