@@ -454,6 +454,9 @@ def _add_env_args(p, *, episodes: int, episodes_help: str) -> None:
     p.add_argument("--reward", choices=["oracle3d", "learned2d"], default="oracle3d")
     _add_learned2d_args(p, checkpoint_help="trained weights of a --reward-model that trains",
                         option_help="an option of the --reward-model (repeatable)")
+    p.add_argument("--reward-seed", type=cliargs.SEED, default=0, metavar="K",
+                   help="learned2d: the reward model's seed, that of its checkpoint "
+                        "(default 0)")
     p.add_argument("--n-points", type=cliargs.int_range(16, 1 << 20), default=2048,
                    help="observed cloud size (16 to 1048576)")
     p.add_argument("--assets", metavar="DIR", default=None)
@@ -477,16 +480,19 @@ def _env_furniture(args, default: tuple[str, ...]) -> list:
 def _env_reward(args) -> tuple[dict | None, str]:
     """The environment commands' ``--reward`` options: provider kwargs and a title."""
     if args.reward == "learned2d":
-        return _learned2d_kwargs(args), (
+        kw = _learned2d_kwargs(args)
+        if args.reward_seed:  # evaluate takes it from --seeds
+            kw["seed"] = args.reward_seed
+        return kw, (
             f"learned2d ({args.reward_model}, {args.reward_draws} draw(s) of "
             f"{args.reward_points or 2048} points"
             f"{', at the goal view' if args.reward_view == 'goal' else ''})")
     # _learned2d_kwargs holds only what differs from the defaults (and the model); the
     # options are checked first so that a malformed one gets this error, not its own
-    if args.reward_option or set(_learned2d_kwargs(args)) - {"model"}:
+    if args.reward_option or args.reward_seed or set(_learned2d_kwargs(args)) - {"model"}:
         raise ConfigError("--reward-checkpoint/--reward-option/--reward-draws/--reward-points/"
-                          "--reward-potential/--reward-view/--reward-score-floor apply to "
-                          "--reward learned2d")
+                          "--reward-potential/--reward-view/--reward-score-floor/--reward-seed "
+                          "apply to --reward learned2d")
     return None, args.reward
 
 

@@ -141,7 +141,8 @@ def test_bench_env_learned2d_reward_options(capsys):
                                             "score_floor": 1e-12}
     assert figures["env_n_points"] == 64
     for option in (["--reward-checkpoint", "x.pt"], ["--reward-points", "512"],
-                   ["--reward-view", "goal"], ["--reward-score-floor", "1e-300"]):
+                   ["--reward-view", "goal"], ["--reward-score-floor", "1e-300"],
+                   ["--reward-seed", "1"]):
         code = main(["bench-env", "--furniture", "chair_bernhard_0146", "--episodes", "1",
                      "--assets", str(ASSETS), *option])
         assert code == 2 and "apply to --reward learned2d" in capsys.readouterr().err, option

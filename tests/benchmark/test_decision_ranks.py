@@ -74,3 +74,10 @@ def test_rank_decisions_command(capsys):
     code = main(["rank-decisions", "--furniture", "chair_bernhard_0146", "--assets",
                  str(ASSETS), "--reward-view", "goal"])
     assert code == 2 and "apply to --reward learned2d" in capsys.readouterr().err
+    # a reward model of another seed than 0 (its checkpoint records it)
+    code = main(["rank-decisions", "--furniture", "chair_bernhard_0146", "--episodes", "1",
+                 "--n-points", "64", "--assets", str(ASSETS), "--json", "--reward",
+                 "learned2d", "--reward-model", "random", "--reward-seed", "2"])
+    assert code == 0
+    fig = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert fig["reward_kwargs"] == {"model": "random", "seed": 2}
