@@ -2,6 +2,10 @@
 
 Expected errors (:class:`builder.errors.Assembly2DError`) print one line and exit
 non-zero; anything else is a bug and keeps its traceback.
+
+Over 600 lines because the subcommands share their option helpers (the ``learned2d``
+reward's options serve ``evaluate``, ``bench-env`` and ``rank-decisions``); the work
+itself lives in the modules each command imports lazily.
 """
 
 from __future__ import annotations
@@ -509,8 +513,8 @@ def _cmd_rank_decisions(args) -> int:
     # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from builder import bench
 
+    reward_kwargs, what = _env_reward(args)  # its refusals before the meshes load
     furniture = _env_furniture(args, bench.V1_FURNITURE)
-    reward_kwargs, what = _env_reward(args)
     console = Console(stderr=True)
     with console.status("walking correct assemblies") as status:
         figures = rank_decisions(furniture, episodes=args.episodes, reward=args.reward,
@@ -556,9 +560,9 @@ def _cmd_bench_env(args) -> int:
     from builder import bench
 
     cpu = bench.single_core()
+    reward_kwargs, what = _env_reward(args)  # its refusals before the meshes load
     furniture = _env_furniture(args, bench.V1_FURNITURE)
     console = Console(stderr=True)
-    reward_kwargs, what = _env_reward(args)
     with console.status("stepping") as status:
         figures = bench_env(furniture, episodes=args.episodes, policy=args.policy,
                             reward=args.reward, n_points=args.n_points,
