@@ -500,6 +500,19 @@ def _env_reward(args) -> tuple[dict | None, str]:
     return None, args.reward
 
 
+def _print_table(table, figures: dict, *, as_json: bool, width: int) -> int:
+    """An environment command's rich table (on stderr under ``--json``, whose last
+    stdout line is then ``figures``); ``width`` off a terminal."""
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
+    from rich.console import Console
+
+    out = sys.stderr if as_json else sys.stdout
+    Console(file=out, width=None if out.isatty() else width).print(table)
+    if as_json:
+        print(json.dumps(figures, sort_keys=True))
+    return 0
+
+
 def _cmd_rank_decisions(args) -> int:
     # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from rich.console import Console
@@ -539,11 +552,7 @@ def _cmd_rank_decisions(args) -> int:
             row(fid, r)
     if figures["all"]["decisions"]:
         row("all", figures["all"], style="bold")
-    out = sys.stderr if args.json else sys.stdout
-    Console(file=out, width=None if out.isatty() else 160).print(table)
-    if args.json:
-        print(json.dumps(figures, sort_keys=True))
-    return 0
+    return _print_table(table, figures, as_json=args.json, width=160)
 
 
 def _cmd_bench_env(args) -> int:
@@ -584,11 +593,7 @@ def _cmd_bench_env(args) -> int:
                   f"{figures['env_step_cpu_ms_median']:.2f}",
                   f"{figures['env_step_cold_ms_median']:.2f}",
                   f"{figures['env_reset_ms_median']:.2f}", style="bold")
-    out = sys.stderr if args.json else sys.stdout
-    Console(file=out, width=None if out.isatty() else 140).print(table)
-    if args.json:
-        print(json.dumps(figures, sort_keys=True))
-    return 0
+    return _print_table(table, figures, as_json=args.json, width=140)
 
 
 def _cmd_list(args) -> int:
