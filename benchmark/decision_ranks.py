@@ -64,12 +64,14 @@ def rank_step(rewards: np.ndarray, right: np.ndarray, tie: float = TIE) -> dict:
     }
 
 
-def _summary(decisions: list[dict], episodes: list[list[dict]]) -> dict:
+def summarize(decisions: list[dict], episodes: list[tuple[list[dict], bool]]) -> dict:
+    """Figures over ``decisions``; ``episodes``: each walk's decisions and whether it
+    completed the furniture (a walk that met a dead end counts as lost)."""
     win = np.array([d["win"] for d in decisions], np.float64)
     rank = np.array([d["rank"] for d in decisions], np.float64)
     margin = np.array([d["margin"] for d in decisions], np.float64)
     finite = margin[np.isfinite(margin)]
-    ep_win = [float(np.prod([d["win"] for d in e])) for e in episodes if e]
+    ep_win = [float(np.prod([d["win"] for d in e])) if done else 0.0 for e, done in episodes]
     return {
         "decisions": len(decisions),
         "win_rate": round(float(win.mean()), 4) if len(win) else None,
@@ -110,7 +112,7 @@ def rank_decisions(
     Returns
     -------
     figures : dict
-        :func:`_summary`'s figures over every decision (``all``), per furniture
+        :func:`summarize`'s figures over every decision (``all``), per furniture
         (``per_furniture``: id -> the same, plus ``by_step``: the win rate at each
         number of parts placed before the decision, and ``dead_ends``: walks that met a
         state without a right attach), and the settings.
@@ -121,21 +123,23 @@ def rank_decisions(
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
     every: list[dict] = []
-    every_ep: list[list[dict]] = []
+    every_ep: list[tuple[list[dict], bool]] = []
     per: dict[str, dict] = {}
     for f in furniture:
         env = AssembleEnv(f, reward=reward, n_points=n_points, reward_kwargs=reward_kwargs)
-        eps: list[list[dict]] = []
+        eps: list[tuple[list[dict], bool]] = []
         dead = 0
         for ep in range(episodes):
             rng = rng_for("rank-decisions", f.id, ep)
             env.reset(seed=ep)
             walk: list[dict] = []
+            done = True
             while len(env.state.placed) < f.n_parts:
                 valid = env.valid_actions()
                 right = np.isin(valid, env.correct_actions())
-                if not right.any():
+                if not right.any():  # no right attach left: greedy cannot complete it either
                     dead += 1
+                    done = False
                     break
                 rewards = env.peek(valid)
                 d = rank_step(rewards, right)
@@ -144,12 +148,12 @@ def rank_decisions(
                 r = rewards[right]
                 pick = valid[right][r >= r.max() - TIE]
                 env.step(int(pick[0] if len(pick) == 1 else rng.choice(pick)))
-            eps.append(walk)
+            eps.append((walk, done))
         env.close()
-        flat = [d for e in eps for d in e]
+        flat = [d for e, _ in eps for d in e]
         steps = sorted({d["placed"] for d in flat})
         per[f.id] = {
-            **_summary(flat, eps),
+            **summarize(flat, eps),
             "parts": f.n_parts,
             "dead_ends": dead,
             "by_step": {str(s): round(float(np.mean([d["win"] for d in flat
@@ -161,7 +165,7 @@ def rank_decisions(
         if progress is not None:
             progress(f.id)
     return {
-        "all": _summary(every, every_ep),
+        "all": summarize(every, every_ep),
         "per_furniture": per,
         "episodes": episodes,
         "reward": reward,

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from benchmark.cli import main
-from benchmark.decision_ranks import rank_decisions, rank_step
+from benchmark.decision_ranks import rank_decisions, rank_step, summarize
 from benchmark.envs import AssembleEnv, load
 
 SHARED = Path(__file__).resolve().parents[2] / ".." / "shared" / "assets" / "ikea-furniture"
@@ -34,6 +34,15 @@ def test_rank_step_counts_wrong_attaches_above_the_best_right_one():
     assert alone["win"] == 1.0 and alone["margin"] == float("inf")
     with pytest.raises(ValueError, match="at least one right"):
         rank_step(np.array([0.1, 0.2]), np.array([False, False]))
+
+
+def test_a_walk_that_meets_a_dead_end_is_lost_even_with_every_decision_won():
+    won = {"win": 1.0, "rank": 1, "margin": 0.5, "n_valid": 3, "n_right": 1}
+    half = {**won, "win": 0.5}
+    fig = summarize([won, won, half], [([won, won], False), ([half], True)])
+    assert fig["decisions"] == 3 and fig["win_rate"] == round(2.5 / 3, 4)
+    assert fig["episodes_won"] == 0.0 and fig["greedy_success_expected"] == 0.25
+    assert summarize([won], [([won], True)])["episodes_won"] == 1.0
 
 
 @needs_assets
