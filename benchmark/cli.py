@@ -545,7 +545,7 @@ def _cmd_rank_decisions(args) -> int:
         table.add_row(name, str(r.get("parts", "")), str(r["decisions"]),
                       f"{r['median_valid']:g}", f"{r['win_rate']:.3f}",
                       f"{r['mean_reciprocal_rank']:.3f}", margin, f"{r['episodes_won']:.2f}",
-                      " ".join(f"{v:.2f}" for v in r.get("by_step", {}).values()), **kw)
+                      " ".join(f"{b['win_rate']:.2f}" for b in r.get("by_step", [])), **kw)
 
     for fid, r in figures["per_furniture"].items():
         if r["decisions"]:

@@ -113,9 +113,9 @@ def rank_decisions(
     -------
     figures : dict
         :func:`summarize`'s figures over every decision (``all``), per furniture
-        (``per_furniture``: id -> the same, plus ``by_step``: the win rate at each
-        number of parts placed before the decision, and ``dead_ends``: walks that met a
-        state without a right attach), and the settings.
+        (``per_furniture``: id -> the same, plus ``by_step``: ``{"placed",
+        "win_rate"}`` per number of parts placed before the decision, in order, and
+        ``dead_ends``: walks that met a state without a right attach), and the settings.
     """
     # lazy: the environment (renderer, physics) only when an assembly task runs
     from benchmark.envs import AssembleEnv
@@ -156,9 +156,8 @@ def rank_decisions(
             **summarize(flat, eps),
             "parts": f.n_parts,
             "dead_ends": dead,
-            "by_step": {str(s): round(float(np.mean([d["win"] for d in flat
-                                                      if d["placed"] == s])), 4)
-                        for s in steps},
+            "by_step": [{"placed": s, "win_rate": round(float(np.mean(
+                [d["win"] for d in flat if d["placed"] == s])), 4)} for s in steps],
         }
         every += flat
         every_ep += eps

@@ -66,7 +66,9 @@ def test_oracle_wins_every_decision_and_silhouette_loses_ivars_last_rail():
     sil = rank_decisions([ivar], episodes=1, n_points=64, reward="learned2d",
                          reward_kwargs={"model": "silhouette"})
     r = sil["per_furniture"]["chair_ivar_0668"]
-    assert r["decisions"] == 4 and r["by_step"] == {"1": 1.0, "2": 1.0, "3": 1.0, "4": 0.0}
+    assert r["decisions"] == 4
+    assert r["by_step"] == [{"placed": 1, "win_rate": 1.0}, {"placed": 2, "win_rate": 1.0},
+                            {"placed": 3, "win_rate": 1.0}, {"placed": 4, "win_rate": 0.0}]
     assert r["episodes_won"] == 0.0 and r["greedy_success_expected"] == 0.0
     assert r["mean_reciprocal_rank"] < 1.0
 
