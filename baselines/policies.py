@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from benchmark.decision_ranks import TIE
 from benchmark.interfaces import Policy
 from benchmark.registry import register_baseline
 from builder.geometry import rng_for
@@ -42,8 +43,8 @@ class RandomPolicy(Policy):
 class _Greedy(Policy):
     """The valid action with the highest one-step reward (random among ties)."""
 
-    #: Rewards within this of the best count as ties.
-    tie = 1e-9
+    #: Rewards within this of the best count as ties (the one rank-decisions assumes).
+    tie = TIE
     observe = ("graph",)
 
     def reset(self, episode_seed: int) -> None:

@@ -467,16 +467,20 @@ def _add_env_args(p, *, episodes: int, episodes_help: str) -> None:
     p.add_argument("--json", action="store_true", help="last output line: one JSON object")
 
 
-def _env_furniture(args, default: tuple[str, ...]) -> list:
-    """The environment commands' ``--furniture`` (comma-separated ids) loaded."""
+def _env_furniture(args) -> list:
+    """The environment commands' ``--furniture`` (comma-separated ids, default the 16
+    version-1 furniture) loaded."""
     # lazy: the environment (renderer, physics) only when an assembly task runs
     from benchmark.envs import load
 
     # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from builder import assets as assets_mod
 
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
+    from builder.bench import V1_FURNITURE
+
     ids = [s.strip() for s in args.furniture.split(",") if s.strip()] if args.furniture \
-        else list(default)
+        else list(V1_FURNITURE)
     root = assets_mod.resolve(args.assets, required=False)  # procedural ids need none
     return [load(i, root) for i in ids]
 
@@ -523,11 +527,8 @@ def _cmd_rank_decisions(args) -> int:
     # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from benchmark.decision_ranks import rank_decisions
 
-    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
-    from builder import bench
-
     reward_kwargs, what = _env_reward(args)  # its refusals before the meshes load
-    furniture = _env_furniture(args, bench.V1_FURNITURE)
+    furniture = _env_furniture(args)
     console = Console(stderr=True)
     with console.status("walking correct assemblies") as status:
         figures = rank_decisions(furniture, episodes=args.episodes, reward=args.reward,
@@ -570,7 +571,7 @@ def _cmd_bench_env(args) -> int:
 
     cpu = bench.single_core()
     reward_kwargs, what = _env_reward(args)  # its refusals before the meshes load
-    furniture = _env_furniture(args, bench.V1_FURNITURE)
+    furniture = _env_furniture(args)
     console = Console(stderr=True)
     with console.status("stepping") as status:
         figures = bench_env(furniture, episodes=args.episodes, policy=args.policy,

@@ -27,7 +27,7 @@ import numpy as np
 
 from builder.geometry import rng_for
 
-#: Rewards within this of the best count as ties (greedy's tolerance).
+#: Rewards within this of the best count as ties (the greedy policies' ``tie``).
 TIE = 1e-9
 
 
