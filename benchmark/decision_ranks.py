@@ -64,6 +64,34 @@ def rank_step(rewards: np.ndarray, right: np.ndarray, tie: float = TIE) -> dict:
     }
 
 
+def win_rate(decisions: np.ndarray, labels: np.ndarray, scores: np.ndarray,
+             tie: float = TIE) -> float | None:
+    """Mean :func:`rank_step` ``win`` over the decisions that hold a right and a wrong pair.
+
+    Parameters
+    ----------
+    decisions : (n,) str
+        Each pair's decision (e.g. :func:`benchmark.tasks.decision_of`).
+    labels : (n,) int
+        1 for a right successor.
+    scores : (n,) float64
+
+    Returns
+    -------
+    win_rate : float or None
+        ``None`` when no decision holds both.
+    """
+    decisions = np.asarray(decisions)
+    labels = np.asarray(labels).astype(bool)
+    scores = np.asarray(scores, np.float64)
+    wins = []
+    for g in np.unique(decisions):
+        m = decisions == g
+        if labels[m].any() and not labels[m].all():
+            wins.append(rank_step(scores[m], labels[m], tie)["win"])
+    return round(float(np.mean(wins)), 4) if wins else None
+
+
 def summarize(decisions: list[dict], episodes: list[tuple[list[dict], bool]]) -> dict:
     """Figures over ``decisions``; ``episodes``: each walk's decisions and whether it
     completed the furniture (a walk that met a dead end counts as lost)."""

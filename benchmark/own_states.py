@@ -107,7 +107,7 @@ def reachable_states(f, *, episodes: int = ROLLOUTS) -> list:
 DECISION_PATHS = 1
 
 
-def decision_states(f, *, paths: int = DECISION_PATHS) -> list:
+def decision_walk(f, *, paths: int = DECISION_PATHS) -> tuple[list, list[dict]]:
     """The decisions of ``paths`` random correct assemblies of furniture ``f``.
 
     From the seed part, each step notes every successor of the current state (each
@@ -118,12 +118,18 @@ def decision_states(f, *, paths: int = DECISION_PATHS) -> list:
 
     Returns
     -------
-    list of builder.states.AssemblyState
+    states : list of builder.states.AssemblyState
         Distinct by id, first seen first; the seed-only start state included.
+    decisions : list of dict
+        One per step of every path, in order: ``state`` (the id of the state decided
+        in), ``successors`` (the ids of its successors, one per valid attach in the
+        environment's action order; equal geometry repeats an id) and ``right``
+        (``bool`` per successor: correct so far). Greedy picks one of ``successors``.
     """
     env = _walker(f)
     rng = rng_for("decision-states", f.id)
     found: dict[str, object] = {}
+    decisions: list[dict] = []
     for _ in range(int(paths)):
         env.reset(seed=0)
         found.setdefault(env.state.id, env.state)
@@ -132,15 +138,23 @@ def decision_states(f, *, paths: int = DECISION_PATHS) -> list:
             nxt = env.successors(valid)
             for s in nxt:
                 found.setdefault(s.id, s)
-            right = [a for a, s in zip(valid.tolist(), nxt, strict=True)
-                     if s.kind != "misassembled"]
+            ok = [s.kind != "misassembled" for s in nxt]
+            decisions.append({"state": env.state.id, "successors": [s.id for s in nxt],
+                              "right": ok})
+            right = [a for a, good in zip(valid.tolist(), ok, strict=True) if good]
             if not right:
                 break
             _, _, term, trunc, _ = env.step(right[int(rng.integers(len(right)))])
             if term or trunc:
                 break
     env.close()
-    return list(found.values())
+    return list(found.values()), decisions
+
+
+def decision_states(f, *, paths: int = DECISION_PATHS) -> list:
+    """The states of :func:`decision_walk`: every successor met along ``paths`` random
+    correct assemblies of ``f``, distinct by id, first seen first, the start included."""
+    return decision_walk(f, paths=paths)[0]
 
 
 class ExtendedStatesData(BenchmarkData):
@@ -310,7 +324,7 @@ def _walk(job: tuple) -> list:
     from benchmark.envs import load
 
     furniture_id, assets, paths = job
-    return decision_states(load(furniture_id, assets), paths=paths)
+    return decision_walk(load(furniture_id, assets), paths=paths)
 
 
 class DecisionStatesData(ExtendedStatesData):
@@ -347,6 +361,8 @@ class DecisionStatesData(ExtendedStatesData):
         self.paths = int(paths)
         #: furniture id -> the ids of its decision states, first met first
         self.decisions: dict[str, list[str]] = {}
+        #: furniture id -> its decisions (:func:`decision_walk`'s), in order
+        self.decision_groups: dict[str, list[dict]] = {}
         ids = sorted(base["furniture_id"].unique())
         jobs = [(fid, None if assets is None else str(assets), self.paths) for fid in ids]
         n = min(len(ids), workers or min(8, os.cpu_count() or 1))
@@ -357,9 +373,11 @@ class DecisionStatesData(ExtendedStatesData):
             pool = ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("spawn"))
             walks = pool.map(_walk, jobs, chunksize=4)
         try:
-            for fid, reached in track(zip(ids, walks, strict=True), "decision states", len(ids)):
+            for fid, (reached, groups) in track(zip(ids, walks, strict=True),
+                                                "decision states", len(ids)):
                 self._extend(reached, known)
                 self.decisions[fid] = [s.id for s in reached]
+                self.decision_groups[fid] = groups
         finally:
             if pool is not None:
                 pool.shutdown(cancel_futures=True)

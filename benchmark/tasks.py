@@ -86,9 +86,19 @@
     that ignores the drawing cannot tell them from the positives. Pair ids
     ``<F>/read/<k:05d>``; these are in the hard tier.
 
-``conformity``, ``conformity-thesis``, ``conformity-progress``, ``conformity-decisions``
-and ``conformity-reader`` train on ``train`` and are evaluated on ``test`` (unseen
-furniture); ``conformity-ivar`` holds one furniture's states out.
+``conformity-ranking``
+    The decisions themselves, pair by pair: per furniture F of the split and per step of
+    one random correct assembly (:func:`benchmark.own_states.decision_walk`), up to
+    :data:`RANKING_RIGHT` of the distinct successors that keep it correct (label 1) and up
+    to :data:`RANKING_WRONG` misassembled ones (label 0), all with one drawing of F at an
+    azimuth drawn uniformly from F's views of the split (from ``rng_for("conformity-ranking",
+    split, F)``). Pair ids ``<F>/rank/<k:03d>/<state_id>``: the part before the last ``/``
+    names the decision (:func:`decision_of`), so a model can be trained to rank a
+    decision's successors (viewmatch's ``loss=listwise``) and scored per decision.
+
+``conformity``, ``conformity-thesis``, ``conformity-progress``, ``conformity-decisions``,
+``conformity-reader`` and ``conformity-ranking`` train on ``train`` and are evaluated on
+``test`` (unseen furniture); ``conformity-ivar`` holds one furniture's states out.
 """
 
 from __future__ import annotations
@@ -485,6 +495,81 @@ class ConformityReader(ConformityProgress):
         return self._frame(out, data, split)
 
 
+#: Right and wrong successors kept per decision in :class:`ConformityRanking`.
+RANKING_RIGHT = 3
+RANKING_WRONG = 20
+#: The infix of a :class:`ConformityRanking` pair id (``<F>/rank/<k:03d>/<state_id>``).
+RANKING_INFIX = "/rank/"
+
+
+def decision_of(pair_ids) -> np.ndarray:
+    """The decision of each ``conformity-ranking`` pair: its id up to the last ``/``.
+
+    Parameters
+    ----------
+    pair_ids : (n,) str
+
+    Returns
+    -------
+    decisions : (n,) str
+        ``<F>/rank/<k:03d>``: pairs of one decision share it.
+    """
+    ids = np.asarray(pair_ids, dtype=str)
+    bad = np.char.find(ids, RANKING_INFIX) < 0
+    if bad.any():
+        raise DatasetError(f"pair {ids[bad][0]!r} belongs to no decision (conformity-ranking's "
+                           "pairs have ids <furniture>/rank/<k>/<state id>)")
+    return np.array([i.rsplit("/", 1)[0] for i in ids.tolist()], dtype=str)
+
+
+class ConformityRanking(ConformityDecisions):
+    """The successors of each decision on a random correct assembly (module docstring)."""
+
+    name = "conformity-ranking"
+    description = (
+        "per step of a random correct assembly, the drawing with the successors an agent "
+        "chooses among (right and wrong attaches; pairs grouped by decision): correct so far?"
+    )
+
+    def build(self, data: BenchmarkData, split: str) -> pd.DataFrame:
+        by_furniture = self._views_by_furniture(data, split)
+        st = data.states.set_index("state_id")
+        parts = []
+        for f, groups in sorted(getattr(data, "decision_groups", {}).items()):
+            vw = by_furniture.get(f)
+            if vw is None or not groups or st.at[groups[0]["state"], "split"] != split:
+                continue
+            rng = rng_for("conformity-ranking", split, f)
+            cls = st.at[groups[0]["state"], "class"]
+            ids, views, labels = [], [], []
+            for k, g in enumerate(groups):
+                # equal geometry repeats a successor's id: each state once
+                succ, first = np.unique(np.asarray(g["successors"], dtype=str),
+                                        return_index=True)
+                ok = np.asarray(g["right"], dtype=bool)[first]
+                right, wrong = succ[ok], succ[~ok]
+                if not len(right) or not len(wrong):
+                    continue  # nothing to rank
+                right = np.sort(rng.choice(right, min(RANKING_RIGHT, len(right)), replace=False))
+                wrong = np.sort(rng.choice(wrong, min(RANKING_WRONG, len(wrong)), replace=False))
+                view = vw[rng.integers(len(vw))]
+                for sid, y in [(x, 1) for x in right] + [(x, 0) for x in wrong]:
+                    ids.append(f"{f}{RANKING_INFIX}{k:03d}/{sid}")
+                    views.append(view)
+                    labels.append(y)
+            if not ids:
+                continue
+            sid = [i.rsplit("/", 1)[1] for i in ids]
+            y = np.asarray(labels, np.int8)
+            parts.append(pd.DataFrame({
+                "pair_id": ids, "split": split, "furniture_id": f, "class": cls,
+                "view_id": views, "state_id": sid, "state_furniture_id": f, "label": y,
+                "negative_kind": np.where(y == 1, "positive", "misassembled"),
+                "hard": (y == 1) | (st.loc[sid, "n_placed"] == st.loc[sid, "n_parts"])
+                .to_numpy(), **_NO_DIFFICULTY}))
+        return self._frame(parts, data, split)
+
+
 CONFORMITY = register_task(Conformity())
 CONFORMITY_THESIS = register_task(ConformityThesis())
 #: The thesis' reward-model data: Ivar's own states (``assembly-thesis`` trains on it).
@@ -495,3 +580,5 @@ CONFORMITY_PROGRESS = register_task(ConformityProgress())
 CONFORMITY_DECISIONS = register_task(ConformityDecisions())
 #: The same with negatives that differ from a positive in the drawing only.
 CONFORMITY_READER = register_task(ConformityReader())
+#: Each decision's successors, grouped (a reward model trained to rank them).
+CONFORMITY_RANKING = register_task(ConformityRanking())

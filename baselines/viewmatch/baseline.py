@@ -15,6 +15,13 @@ from pathlib import Path
 
 import numpy as np
 
+from baselines.viewmatch.ranking import (
+    decision_members,
+    decision_win_rate,
+    decisions_or_none,
+    epoch_batches,
+    listwise_loss,
+)
 from benchmark.data import PairSet
 from benchmark.interfaces import Baseline
 from benchmark.progress import track
@@ -137,6 +144,12 @@ class ViewMatch(Baseline):
         "train_azimuths": "azimuths per training pair: the drawing's own and k-1 random "
                           "others of the split (default: the budget's; 1: the own view "
                           "only, a model for a known view, e.g. learned2d view='goal')",
+        "loss": "'bce' (default): binary cross-entropy per pair; 'listwise': softmax "
+                "cross-entropy over each decision's pairs (conformity-ranking), the right "
+                "successors against the wrong ones, as greedy search ranks them",
+        "init": "start training from this model (model.pt of an earlier run; its "
+                "architecture) instead of fresh weights",
+        "lr": "peak learning rate (default: the budget's; e.g. lower to fine-tune an init)",
     }
 
     def __init__(self, *, seed=0, budget=None, device="cpu", options=None):
@@ -150,10 +163,22 @@ class ViewMatch(Baseline):
         self.check_int_options("azimuth_step", "coarse_step", "epochs", "pairs_per_epoch",
                                "train_azimuths")
         self.check_choice_option("train_pool", ("budget", "all"))
+        self.check_choice_option("loss", ("bce", "listwise"))
+        self.loss = self.opts.get("loss") or "bce"
+        self.initialized_from: dict | None = None
         if self.opts.get("train_pool") is not None:
             self.settings = replace(self.settings, train_pool=self.opts["train_pool"])
         if self.opts.get("train_azimuths") is not None:
             self.settings = replace(self.settings, train_azimuths=int(self.opts["train_azimuths"]))
+        if self.opts.get("lr") is not None:
+            try:
+                lr = float(self.opts["lr"])
+            except ValueError:
+                lr = float("nan")
+            if not 0.0 < lr < 1.0:
+                raise ConfigError(f"{self.name}: lr={self.opts['lr']!r}: expected a number in "
+                                  "(0, 1)")
+            self.settings = replace(self.settings, lr=lr)
         self._splatter = None
 
     @property
@@ -232,6 +257,7 @@ class ViewMatch(Baseline):
         split_az = np.asarray(data.azimuths(pairs.split), np.int64)
         labels = torch.from_numpy(f["label"].to_numpy(np.float32))
         val = self._val_pairs(pairs)
+        members = decision_members(f, self.name) if self.loss == "listwise" else None
         load_s = time.perf_counter() - t_load
 
         n = len(pairs)
@@ -240,28 +266,31 @@ class ViewMatch(Baseline):
         epochs = self.epochs
         order = torch.Generator().manual_seed(stable_seed("viewmatch-order", self.torch_seed))
         az_rng = rng_for("viewmatch-azimuths", self.torch_seed)
+        # every epoch's batches first: the learning rate decays over their exact count
+        plan = [epoch_batches(n, per_epoch, s.batch_size, order, members)
+                for _ in range(epochs)]
         curves = {k_: [] for k_ in ("epoch", "lr_factor", "train_loss", "train_accuracy",
                                     "val_loss", "val_accuracy", "val_auroc", "train_pairs",
                                     "train_seconds")}
+        if members is not None:
+            curves["val_decision_win_rate"] = []
         with torch_context(self.device, threads_of(s)):
-            net = self._new_net(s).to(self.device)
+            net = self._start_net(s).to(self.device)
             opt = make_optimizer(net.parameters(), weight_decay=s.weight_decay)
             for g in opt.param_groups:
                 g["lr"] = s.lr
             splat = self.splatter()
-            steps_total = epochs * -(-per_epoch // s.batch_size)
+            steps_total = sum(len(b) for b in plan)
             step = 0
             for epoch in range(1, epochs + 1):
                 if redraw is not None and epoch > 1:
                     p_, q_ = redraw(state_ids, epoch - 1)
                     pts, nrm = torch.from_numpy(p_), torch.from_numpy(q_)
                 net.train()
-                perm = torch.randperm(n, generator=order)[:per_epoch]
-                loss_sum, right, t_train = 0.0, 0, 0.0
-                batches = range(0, per_epoch, s.batch_size)
-                for b0 in track(batches, f"{self.name}: epoch {epoch}/{epochs}", len(batches)):
+                loss_sum, right, t_train, seen, units = 0.0, 0, 0.0, 0, 0
+                batches = plan[epoch - 1]
+                for idx in track(batches, f"{self.name}: epoch {epoch}/{epochs}", len(batches)):
                     t0 = time.perf_counter()
-                    idx = perm[b0 : b0 + s.batch_size].numpy()
                     # the drawing's own azimuth and k-1 others of the split
                     az = np.empty((len(idx), k), np.int64)
                     az[:, 0] = true_az[idx]
@@ -275,19 +304,28 @@ class ViewMatch(Baseline):
                     for g in opt.param_groups:  # linear decay per step
                         g["lr"] = s.lr * (1.0 - step / steps_total)
                     logits = net(d, x)
-                    loss = torch.nn.functional.binary_cross_entropy_with_logits(logits, y)
+                    if members is None:
+                        loss = torch.nn.functional.binary_cross_entropy_with_logits(logits, y)
+                        won, m = int(((logits.detach() >= 0).float() == y).sum()), len(idx)
+                    else:  # the batch holds whole decisions, in order
+                        # the batch's decisions numbered 0 .. g-1 (listwise_loss's input)
+                        gid = torch.from_numpy(np.unique(members[1][idx], return_inverse=True)[1])
+                        loss, won, m = listwise_loss(logits, y, gid)
                     opt.zero_grad(set_to_none=True)
                     loss.backward()
                     opt.step()
                     step += 1
                     t_train += time.perf_counter() - t0
-                    loss_sum += float(loss.detach()) * len(idx)
-                    right += int(((logits.detach() >= 0).float() == y).sum())
+                    loss_sum += float(loss.detach()) * m
+                    right += won
+                    units += m
+                    seen += len(idx)
                 curves["epoch"].append(epoch)
                 curves["lr_factor"].append(round(1.0 - step / steps_total, 6))
-                curves["train_loss"].append(loss_sum / per_epoch)
-                curves["train_accuracy"].append(right / per_epoch)
-                curves["train_pairs"].append(per_epoch)
+                # per pair (bce) or per decision (listwise: accuracy = decisions won)
+                curves["train_loss"].append(loss_sum / max(units, 1))
+                curves["train_accuracy"].append(right / max(units, 1))
+                curves["train_pairs"].append(seen)
                 curves["train_seconds"].append(round(t_train, 3))
                 self.net = net
                 if val is not None:
@@ -304,13 +342,22 @@ class ViewMatch(Baseline):
                         y_val * np.log(p) + (1 - y_val) * np.log(1 - p))))
                     curves["val_accuracy"].append(float(((vs >= 0.5) == (y_val == 1)).mean()))
                     curves["val_auroc"].append(_auroc(y_val, vs))
+                    if members is not None:
+                        groups = decisions_or_none(val.frame["pair_id"])
+                        curves["val_decision_win_rate"].append(
+                            None if groups is None else
+                            decision_win_rate(groups, val.labels, vs))
                 else:
-                    for key in ("val_loss", "val_accuracy", "val_auroc"):
-                        curves[key].append(None)
+                    for key in ("val_loss", "val_accuracy", "val_auroc",
+                                "val_decision_win_rate"):
+                        if key in curves:
+                            curves[key].append(None)
                 print(f"{self.name}: epoch {epoch}/{epochs}: train loss "
                       f"{curves['train_loss'][-1]:.4f}, acc {curves['train_accuracy'][-1]:.3f};"
-                      f" val AUROC {curves['val_auroc'][-1]}; "
-                      f"{per_epoch / max(t_train, 1e-9):.1f} pairs/s", file=sys.stderr,
+                      f" val AUROC {curves['val_auroc'][-1]}"
+                      + (f", decisions won {curves['val_decision_win_rate'][-1]}"
+                         if members is not None else "")
+                      + f"; {seen / max(t_train, 1e-9):.1f} pairs/s", file=sys.stderr,
                       flush=True)
             net.cpu()
         seconds = sum(curves["train_seconds"])
@@ -327,7 +374,28 @@ class ViewMatch(Baseline):
             "device": self.device,
             "threads": threads_of(s),
             "checkpoint": None,
+            "initialized_from": self.initialized_from,
         }
+
+    def _start_net(self, settings: Settings):
+        """Fresh weights, or the ``init`` model's (its architecture must be the budget's)."""
+        net = self._new_net(settings)
+        path = self.opts.get("init")
+        if not path:
+            return net
+        # lazy: torch is heavy; only code that builds a model imports it
+        from baselines import models
+
+        blob = models.load_checkpoint(path, CHECKPOINT_FORMAT, CHECKPOINT_VERSION, "model",
+                                      "a viewmatch")
+        theirs = blob.get("settings") or {}
+        for key in ("res", "width", "pooling"):
+            if theirs.get(key) != getattr(settings, key):
+                raise ConfigError(f"--option init={path}: a model of {key} {theirs.get(key)!r},"
+                                  f" this budget's is {getattr(settings, key)!r}")
+        net.load_state_dict(blob["model"])
+        self.initialized_from = {"path": str(path), "trained_on": blob.get("trained_on")}
+        return net
 
     def _val_pairs(self, pairs: PairSet) -> PairSet | None:
 
@@ -335,7 +403,20 @@ class ViewMatch(Baseline):
             val = get_task(pairs.task).pairs(pairs.data, "val")
         except (DatasetError, KeyError, LookupError):
             return None
-        return cap_pairs(val, self.settings.val_pairs, rng_for("viewmatch-val", pairs.task))
+        rng = rng_for("viewmatch-val", pairs.task)
+        groups = decisions_or_none(val.frame["pair_id"]) if self.loss == "listwise" else None
+        if groups is None:
+            return cap_pairs(val, self.settings.val_pairs, rng)
+        # whole decisions (a decision's win needs all its pairs), as many as hold val_pairs
+        keys = np.unique(groups)
+        sizes = dict(zip(*np.unique(groups, return_counts=True), strict=True))
+        chosen, total = [], 0
+        for g in keys[rng.permutation(len(keys))]:
+            if total >= self.settings.val_pairs:
+                break
+            chosen.append(g)
+            total += sizes[g]
+        return val.subset(np.flatnonzero(np.isin(groups, chosen)))
 
     # --------------------------------------------------------------- predicting
     def predict(self, pairs: PairSet) -> np.ndarray:
@@ -454,7 +535,10 @@ class ViewMatch(Baseline):
                       "projection (mask, depth, camera-frame normal) images; concatenated "
                       f"{s.res // 8}x{s.res // 8} maps -> conv head -> logit per azimuth; "
                       f"{s.pooling} over azimuths"),
-            "loss": "binary cross-entropy on the pooled logit",
+            "loss": "binary cross-entropy on the pooled logit" if self.loss == "bce" else
+                    "listwise: softmax cross-entropy over each decision's pooled logits "
+                    "(the right successors against all)",
+            "init": self.opts.get("init"),
             "optimizer": "AdamW", "lr": s.lr, "weight_decay": s.weight_decay,
             "schedule": "lr decays linearly to 0 over all steps",
             "epochs": self.epochs,

@@ -308,3 +308,65 @@ def test_reward_task_refuses_what_it_cannot_train(extra, message, tmp_path, caps
     err = capsys.readouterr().err.strip().splitlines()[-1]  # after the run's info line
     assert err.startswith("error:") and message in err
     assert not (tmp_path / "r").exists()
+
+
+def test_decision_walk_records_every_step_s_successors_and_which_are_right():
+    """decision_walk's decisions: one per attach of the path, each the successors of the
+    state decided in with their labels; the next decision is in a right successor."""
+    from benchmark.envs import AssembleEnv
+    from benchmark.own_states import decision_states, decision_walk
+
+    f = _ivar()
+    states, decisions = decision_walk(f, paths=1)
+    assert [s.id for s in states] == [s.id for s in decision_states(f, paths=1)]
+    kind = {s.id: s.kind for s in states}
+    assert len(decisions) == f.n_parts - 1 and decisions[0]["state"] == states[0].id
+    for d in decisions:
+        assert len(d["successors"]) == len(d["right"]) > 0
+        assert d["right"] == [kind[s] != "misassembled" for s in d["successors"]]
+        assert any(d["right"]) and not all(d["right"])
+    for d, nxt in zip(decisions[:-1], decisions[1:], strict=True):
+        assert nxt["state"] in {s for s, r in zip(d["successors"], d["right"], strict=True) if r}
+    assert any(kind[s] == "complete" for s in decisions[-1]["successors"])
+    # the successors are the environment's, in its action order
+    env = AssembleEnv(f, observe=("graph",))
+    env.reset(seed=0)
+    assert [s.id for s in env.successors(env.valid_actions())] == decisions[0]["successors"]
+
+
+@pytest.mark.slow
+def test_conformity_ranking_groups_each_decision_s_successors(smoke2_dataset):
+    """Per decision: up to 3 right and 20 wrong distinct successors, one drawing of the
+    furniture, ids naming the decision; seeded."""
+    from benchmark.data import BenchmarkData
+    from benchmark.tasks import RANKING_RIGHT, RANKING_WRONG, decision_of
+
+    task = get_task("conformity-ranking")
+    assert task.needs_assets
+    data = BenchmarkData(smoke2_dataset)
+    ext = task.extend(data)
+    st = ext.states.set_index("state_id")
+    for split in ("train", "test"):
+        f = task.pairs(data, split).frame
+        assert f["pair_id"].is_unique and (f["split"] == split).all()
+        dec = decision_of(f["pair_id"])
+        assert len(set(dec)) > 1
+        for g, rows in f.groupby(dec):
+            y = rows["label"].to_numpy()
+            assert 1 <= (y == 1).sum() <= RANKING_RIGHT and 1 <= (y == 0).sum() <= RANKING_WRONG
+            assert rows["view_id"].nunique() == 1 and rows["state_id"].is_unique
+            fid = rows["furniture_id"].iloc[0]
+            assert (rows["state_furniture_id"] == fid).all() and g.startswith(f"{fid}/rank/")
+            kinds = st.loc[rows["state_id"], "kind"].to_numpy()
+            assert set(kinds[y == 1]) <= {"complete", "incomplete"}
+            assert set(kinds[y == 0]) == {"misassembled"}
+            # each successor of the decision's state: the walk's own
+            k = int(g.rsplit("/", 1)[1])
+            walked = ext.decision_groups[fid][k]
+            assert set(rows["state_id"]) <= set(walked["successors"])
+        views = data.views.set_index("view_id")
+        assert (views.loc[f["view_id"], "furniture_id"].to_numpy()
+                == f["furniture_id"].to_numpy()).all()
+        assert (views.loc[f["view_id"], "split"] == split).all()
+        again = task.build(ext, split).sort_values("pair_id").reset_index(drop=True)
+        assert again.equals(f[list(again.columns)].reset_index(drop=True))  # deterministic
