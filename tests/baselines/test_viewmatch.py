@@ -132,7 +132,8 @@ def test_registered_and_options():
     cls = get_baseline("viewmatch")
     assert cls is ViewMatch and cls.trains
     assert set(cls.options) == {"checkpoint", "azimuth_step", "coarse_step", "epochs",
-                                "pairs_per_epoch", "train_pool", "train_azimuths"}
+                                "pairs_per_epoch", "train_pool", "train_azimuths", "loss", "init",
+                                "lr"}
     assert set(SETTINGS) == {"smoke", "cpu", "full"}
     for opt in ("azimuth_step", "epochs", "pairs_per_epoch", "train_azimuths"):
         with pytest.raises(ConfigError, match=opt):

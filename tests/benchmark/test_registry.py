@@ -18,7 +18,7 @@ class _Dummy(Baseline):
 def test_builtin_names():
     assert TASKS.names() == [
         "assembly", "assembly-thesis", "conformity", "conformity-decisions", "conformity-ivar",
-        "conformity-progress", "conformity-reader", "conformity-thesis"
+        "conformity-progress", "conformity-ranking", "conformity-reader", "conformity-thesis"
     ]
     assert {"random-policy", "greedy-oracle3d", "greedy-learned2d", "ppo-oracle3d",
             "ppo-learned2d"} <= set(BASELINES.names())
