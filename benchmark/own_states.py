@@ -168,7 +168,7 @@ class ExtendedStatesData(BenchmarkData):
 
     def __init__(self, root: str | Path, *, assets=None, cache_bytes: int = 1 << 30):
         super().__init__(root, cache_bytes=cache_bytes)
-        self._seed = int(self.info.get("config", {}).get("seed", 0))
+        self._seed = self.version_seed
         self._assets = assets
         self._furniture: dict = {}  # furniture id -> Furniture, loaded when first sampled
         self._posed: dict = {}  # state id -> AssemblyState, dataset ids included
@@ -215,7 +215,7 @@ class ExtendedStatesData(BenchmarkData):
             # lazy: the environment's loader only when a cloud is drawn
             from benchmark.envs import load
 
-            f = self._furniture[furniture_id] = load(furniture_id, self._assets)
+            f = self._furniture[furniture_id] = load(furniture_id, self._assets, self._seed)
         return f
 
     def _sample(self, s, *key) -> tuple[np.ndarray, np.ndarray]:
@@ -308,7 +308,7 @@ class OwnStatesData(ExtendedStatesData):
             raise DatasetError(f"{self.root}: no states of {furniture_id!r} to extend")
         self.furniture_id = furniture_id
         self.episodes = int(episodes)
-        self._f = self._furniture[furniture_id] = load(furniture_id, assets)
+        self._f = self._furniture[furniture_id] = load(furniture_id, assets, self._seed)
         self._extend(reachable_states(self._f, episodes=episodes), set(mine["state_id"]))
 
     def describe(self) -> dict:
@@ -323,8 +323,8 @@ def _walk(job: tuple) -> list:
     # lazy: the environment (renderer, physics) only when states are collected
     from benchmark.envs import load
 
-    furniture_id, assets, paths = job
-    return decision_walk(load(furniture_id, assets), paths=paths)
+    furniture_id, assets, paths, seed = job
+    return decision_walk(load(furniture_id, assets, seed), paths=paths)
 
 
 class DecisionStatesData(ExtendedStatesData):
@@ -364,7 +364,11 @@ class DecisionStatesData(ExtendedStatesData):
         #: furniture id -> its decisions (:func:`decision_walk`'s), in order
         self.decision_groups: dict[str, list[dict]] = {}
         ids = sorted(base["furniture_id"].unique())
-        jobs = [(fid, None if assets is None else str(assets), self.paths) for fid in ids]
+        # procedural furniture as the build generated them (its version seed): the same
+        # id names other furniture under another seed, whose states would not match
+        # the build's drawings
+        jobs = [(fid, None if assets is None else str(assets), self.paths, self._seed)
+                for fid in ids]
         n = min(len(ids), workers or min(8, os.cpu_count() or 1))
         if n <= 1:
             walks = map(_walk, jobs)

@@ -91,10 +91,12 @@
     one random correct assembly (:func:`benchmark.own_states.decision_walk`), up to
     :data:`RANKING_RIGHT` of the distinct successors that keep it correct (label 1) and up
     to :data:`RANKING_WRONG` misassembled ones (label 0), all with one drawing of F at an
-    azimuth drawn uniformly from F's views of the split (from ``rng_for("conformity-ranking",
-    split, F)``). Pair ids ``<F>/rank/<k:03d>/<state_id>``: the part before the last ``/``
-    names the decision (:func:`decision_of`), so a model can be trained to rank a
-    decision's successors (viewmatch's ``loss=listwise``) and scored per decision.
+    azimuth drawn uniformly from F's front views of the split (azimuths 0-89, the test
+    protocol's, where the environment draws its goal; all of F's views of the split if it
+    has none there), from ``rng_for("conformity-ranking", split, F)``. Pair ids
+    ``<F>/rank/<k:03d>/<state_id>``: the part before the last ``/`` names the decision
+    (:func:`decision_of`), so a model can be trained to rank a decision's successors
+    (viewmatch's ``loss=listwise``) and scored per decision.
 
 ``conformity``, ``conformity-thesis``, ``conformity-progress``, ``conformity-decisions``,
 ``conformity-reader`` and ``conformity-ranking`` train on ``train`` and are evaluated on
@@ -534,11 +536,16 @@ class ConformityRanking(ConformityDecisions):
     def build(self, data: BenchmarkData, split: str) -> pd.DataFrame:
         by_furniture = self._views_by_furniture(data, split)
         st = data.states.set_index("state_id")
+        azimuth = data.views.set_index("view_id")["azimuth"]
+        front = np.asarray(view_azimuths("test"), np.int64)
         parts = []
         for f, groups in sorted(getattr(data, "decision_groups", {}).items()):
             vw = by_furniture.get(f)
             if vw is None or not groups or st.at[groups[0]["state"], "split"] != split:
                 continue
+            # the front views, where the environment draws its goal (all, where none is)
+            at_front = np.isin(azimuth.loc[vw].to_numpy(np.int64), front)
+            vw = vw[at_front] if at_front.any() else vw
             rng = rng_for("conformity-ranking", split, f)
             cls = st.at[groups[0]["state"], "class"]
             ids, views, labels = [], [], []

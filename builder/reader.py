@@ -76,6 +76,12 @@ class DatasetReader:
     def fingerprint(self) -> str:
         return self.info["fingerprint"]
 
+    @property
+    def version_seed(self) -> int:
+        """The version's seed: its procedural furniture were generated with it (a
+        procedural id names other furniture under another seed)."""
+        return int(self.info.get("config", {}).get("seed", 0))
+
     def describe(self) -> dict:
         """Name, version, fingerprint and path, as recorded in results."""
         return {

@@ -47,6 +47,9 @@ def write_model_card(path: str | Path, model: ViewMatch, record: dict,
         f"- seed {model.seed} (torch seed {model.torch_seed}); deterministic algorithms, "
         f"{cfg.get('threads')} threads",
         f"- checkpoint: `{checkpoint}`",
+        *([f"- initialized from `{rep['initialized_from']['path']}` (trained on task "
+           f"`{(rep['initialized_from'].get('trained_on') or {}).get('task')}`)"]
+          if rep.get("initialized_from") else []),
         "",
         "## Training data",
         "",
@@ -79,6 +82,10 @@ def write_model_card(path: str | Path, model: ViewMatch, record: dict,
             lines.append(f"| {e} | {_num(c['train_loss'][i])} | {_num(c['train_accuracy'][i], 3)}"
                          f" | {_num(c['val_loss'][i])} | {_num(c['val_accuracy'][i], 3)} | "
                          f"{_num(c['val_auroc'][i], 3)} |")
+        if "val_decision_win_rate" in c:  # loss=listwise: train acc. is decisions won
+            lines += ["", "Decisions won on validation (listwise loss; train acc. above is "
+                      "the share of training decisions won): " + ", ".join(
+                          _num(v, 3) for v in c["val_decision_win_rate"])]
     lines += [
         "",
         "Validation curves score a fixed sample of validation pairs with a coarser azimuth "

@@ -33,11 +33,16 @@ OBSERVE_ALL = ("graph", "points", "goal")
 _UNIT = 1.0 + 1e-4
 
 
-def load(furniture, assets=None):
+def load(furniture, assets=None, seed: int = 0):
     """A :class:`builder.furniture.Furniture` from an id (IKEA assets, or procedural such as
-    ``table_proc_0001``, which needs none) or as given."""
+    ``table_proc_0001``, which needs none) or as given.
+
+    ``seed``: the version seed procedural furniture are generated with. A procedural id
+    names different furniture in builds of different seeds (version 2's is 2), so code
+    that pairs the environment's furniture with a build's must pass the build's
+    (:attr:`benchmark.data.BenchmarkData.version_seed`)."""
     if isinstance(furniture, str):
-        return load_furniture(furniture, assets)
+        return load_furniture(furniture, assets, seed=int(seed))
     if not hasattr(furniture, "parts") or not hasattr(furniture, "groups"):
         raise ConfigError(f"furniture must be an id or a Furniture, got {furniture!r}")
     return furniture

@@ -154,3 +154,22 @@ def test_init_starts_from_a_checkpoint_of_the_same_architecture(synthetic_data, 
     for bad in ("0", "x", "2"):
         with pytest.raises(ConfigError, match="lr"):
             ViewMatch(options={"lr": bad})
+
+
+def test_model_card_says_where_a_listwise_model_started(synthetic_data, tmp_path):
+    from baselines.viewmatch.model_card import write_model_card
+
+    train = _ranking_pairs(synthetic_data)
+    base = ViewMatch(seed=0, budget=SMOKE, options={"azimuth_step": "30", "epochs": "1"})
+    base.fit(train)
+    path = base.save_checkpoint(tmp_path / "base.pt")
+    m = ViewMatch(seed=0, budget=SMOKE, options={"azimuth_step": "30", "epochs": "1",
+                                                 "loss": "listwise", "init": str(path)})
+    m.fit(train)
+    assert m.training_report()["initialized_from"]["path"] == str(path)
+    assert m.config()["init"] == str(path)
+    card = write_model_card(tmp_path / "README.md", m, {}, tmp_path / "m.pt").read_text()
+    assert f"initialized from `{path}`" in card
+    assert "Decisions won on validation" in card and "listwise" in card
+    plain = write_model_card(tmp_path / "plain.md", base, {}, tmp_path / "b.pt").read_text()
+    assert "initialized from" not in plain and "Decisions won" not in plain
