@@ -242,6 +242,7 @@ def run_one(
     checkpoint: str | Path | None = None,
     reward_training: dict | None = None,
     options: dict[str, str] | None = None,
+    furniture_seed: int = 0,
 ) -> dict:
     """Run a policy on an assembly task, score it, write the result.
 
@@ -270,6 +271,9 @@ def run_one(
     options : dict of str, optional
         Option values; those the policy declares (but ``checkpoint``, which is the
         ``checkpoint`` argument) go to its constructor.
+    furniture_seed : int
+        Version seed of procedural furniture ids (a build's ``version_seed``: the same id
+        names other furniture under another seed); IKEA ids do not depend on it.
 
     Returns
     -------
@@ -293,7 +297,7 @@ def run_one(
     root = assets_mod.resolve(assets, required=False)  # procedural ids need none
     timings = {"load_s": 0.0, "fit_s": 0.0, "episodes_s": 0.0}
     t0 = time.perf_counter()
-    loaded = [load(fid, root) for fid in ids]
+    loaded = [load(fid, root, furniture_seed) for fid in ids]
     timings["load_s"] = time.perf_counter() - t0
     env_kwargs = dict(task.env_kwargs)
     rkw = dict((reward_kwargs or {}).get(cls.reward, {}))

@@ -322,7 +322,7 @@ def _evaluate_assembly(args, tasks, policies, seeds, budget, device, results_dir
                     reward_kwargs=rkw, episodes=args.episodes,
                     results_dir=results_dir, record_dir=args.record, on_furniture=each,
                     checkpoint=checkpoint(p), reward_training=reward_training,
-                    options=options)
+                    options=options, furniture_seed=_furniture_seed(args))
                 m = rec["metrics"]
                 console.print(
                     f"  {t} / {p} / seed {s}: success {_fmt(m['success_rate'])}, correct "
@@ -464,6 +464,9 @@ def _add_env_args(p, *, episodes: int, episodes_help: str) -> None:
     p.add_argument("--n-points", type=cliargs.int_range(16, 1 << 20), default=2048,
                    help="observed cloud size (16 to 1048576)")
     p.add_argument("--assets", metavar="DIR", default=None)
+    p.add_argument("--data", metavar="DIR", default=None,
+                   help="a build whose procedural furniture the ids name (generated with "
+                        "its version seed; default: seed 0)")
     p.add_argument("--json", action="store_true", help="last output line: one JSON object")
 
 
@@ -482,7 +485,17 @@ def _env_furniture(args) -> list:
     ids = [s.strip() for s in args.furniture.split(",") if s.strip()] if args.furniture \
         else list(V1_FURNITURE)
     root = assets_mod.resolve(args.assets, required=False)  # procedural ids need none
-    return [load(i, root) for i in ids]
+    return [load(i, root, _furniture_seed(args)) for i in ids]
+
+
+def _furniture_seed(args) -> int:
+    """The version seed of procedural ids: ``--data``'s when given, else 0."""
+    if getattr(args, "data", None) is None:
+        return 0
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
+    from benchmark.data import BenchmarkData
+
+    return BenchmarkData(args.data).version_seed
 
 
 def _env_reward(args) -> tuple[dict | None, str]:

@@ -289,3 +289,22 @@ def test_reward_providers_get_the_goal_azimuth_if_they_take_it(table, monkeypatc
     assert old.rewarder.goal_azimuth is None and new.rewarder.goal_azimuth == 30.0
     old.reset(seed=0)
     assert old.potential == 1.0
+
+
+@pytest.mark.slow
+def test_procedural_ids_take_the_build_s_version_seed(smoke2_dataset):
+    """A procedural id names other furniture under another seed: the environment
+    commands load a build's own with ``--data`` (its version seed), else seed 0."""
+    import argparse
+
+    from benchmark.cli import _env_furniture
+    from benchmark.envs import load
+
+    assert load("bench_proc_0000", None, 2).source.endswith("&seed=2")
+    assert load("bench_proc_0000").source.endswith("&seed=0")
+    ns = argparse.Namespace(furniture="bench_proc_0000", assets=None, data=str(smoke2_dataset))
+    (f,) = _env_furniture(ns)
+    assert f.source.endswith("&seed=2")
+    (g,) = _env_furniture(argparse.Namespace(furniture="bench_proc_0000", assets=None,
+                                             data=None))
+    assert g.source.endswith("&seed=0")

@@ -344,8 +344,14 @@ def test_conformity_ranking_groups_each_decision_s_successors(smoke2_dataset):
     task = get_task("conformity-ranking")
     assert task.needs_assets
     data = BenchmarkData(smoke2_dataset)
+    assert data.version_seed == 2
     ext = task.extend(data)
     st = ext.states.set_index("state_id")
+    # the walks are on the build's furniture (its version seed): each starts in one of
+    # the build's states (under seed 0 a procedural id is another furniture, none of
+    # whose states the build holds)
+    built = set(data.states["state_id"])
+    assert all(g[0]["state"] in built for g in ext.decision_groups.values())
     for split in ("train", "test"):
         f = task.pairs(data, split).frame
         assert f["pair_id"].is_unique and (f["split"] == split).all()
