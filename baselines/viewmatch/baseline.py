@@ -2,7 +2,10 @@
 
 See :mod:`baselines.viewmatch` for the method; this module holds the settings per
 budget, training, scoring, checkpoints and the model card. torch is imported when a
-model is built or used, not when the registry imports the module.
+model is built or used, not when the registry imports the module. It is a little over 600
+lines because it is one model's whole life cycle (settings, the training loop of both
+losses, the coarse-to-fine scoring, checkpoints); the listwise loss's pieces are in
+:mod:`baselines.viewmatch.ranking`.
 """
 
 from __future__ import annotations
