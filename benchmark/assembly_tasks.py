@@ -126,13 +126,17 @@ def report(episodes: list[dict], *, task: str, n_resamples: int) -> dict:
 
 # ------------------------------------------------------------------------ running
 def fingerprint(furniture: list, env_kwargs: dict) -> str:
-    """sha256 of the furniture (ids and source file hashes) and the environment settings."""
+    """sha256 of the furniture (ids and source file hashes; a generated furniture, which has
+    no files, by its source, which names its version seed) and the environment settings."""
     # lazy: the environment (renderer, physics) only when an assembly task runs
     from benchmark.envs import ENV_ID
 
     spec = {
         "env": ENV_ID,
-        "furniture": {f.id: dict(sorted(f.source_files.items())) for f in furniture},
+        # source files (IKEA) are the furniture; a procedural id is ambiguous across
+        # version seeds, its source string is not (IKEA fingerprints are unchanged)
+        "furniture": {f.id: dict(sorted(f.source_files.items())) or {"source": f.source}
+                      for f in furniture},
         "env_kwargs": {k: env_kwargs[k] for k in sorted(env_kwargs)},
     }
     return hashlib.sha256(json.dumps(spec, sort_keys=True, default=str).encode()).hexdigest()

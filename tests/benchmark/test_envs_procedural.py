@@ -308,3 +308,12 @@ def test_procedural_ids_take_the_build_s_version_seed(smoke2_dataset):
     (g,) = _env_furniture(argparse.Namespace(furniture="bench_proc_0000", assets=None,
                                              data=None))
     assert g.source.endswith("&seed=0")
+
+
+def test_the_result_fingerprint_tells_procedural_furniture_of_two_seeds_apart():
+    from benchmark.envs import load
+
+    a = assembly_tasks.fingerprint([load("table_proc_0001", None, 0)], {})
+    b = assembly_tasks.fingerprint([load("table_proc_0001", None, 2)], {})
+    assert a != b
+    assert a == assembly_tasks.fingerprint([load("table_proc_0001", None, 0)], {})
