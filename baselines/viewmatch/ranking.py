@@ -66,7 +66,7 @@ def listwise_loss(logits, labels, decision):
     labels : (m,) float32 torch tensor
         1 for a right successor, 0 for a wrong one; every decision holds both.
     decision : (m,) int64 torch tensor
-        The decision of each pair, numbered ``0 .. g-1``.
+        The decision of each pair, numbered ``0 .. g-1`` (moved to the logits' device).
 
     Returns
     -------
@@ -82,16 +82,20 @@ def listwise_loss(logits, labels, decision):
     import torch
 
     g = int(decision.max()) + 1
-    top = torch.full((g,), -torch.inf).scatter_reduce(0, decision, logits.detach(), "amax")
+    decision = decision.to(logits.device)
+    like = {"dtype": logits.dtype, "device": logits.device}
+
+    def per_decision(values, fill: float, how: str):
+        return torch.full((g,), fill, **like).scatter_reduce(0, decision, values, how)
+
+    top = per_decision(logits.detach(), -torch.inf, "amax")
     e = torch.exp(logits - top[decision])  # shifted by each decision's max: no overflow
-    everyone = torch.zeros(g).scatter_add(0, decision, e)
-    right = torch.zeros(g).scatter_add(0, decision, e * labels)
+    everyone = torch.zeros(g, **like).scatter_add(0, decision, e)
+    right = torch.zeros(g, **like).scatter_add(0, decision, e * labels)
     loss = (torch.log(everyone) - torch.log(right)).mean()
     lg = logits.detach()
-    best_right = torch.full((g,), -torch.inf).scatter_reduce(
-        0, decision, torch.where(labels > 0, lg, -torch.inf), "amax")
-    best_wrong = torch.full((g,), -torch.inf).scatter_reduce(
-        0, decision, torch.where(labels > 0, -torch.inf, lg), "amax")
+    best_right = per_decision(torch.where(labels > 0, lg, -torch.inf), -torch.inf, "amax")
+    best_wrong = per_decision(torch.where(labels > 0, -torch.inf, lg), -torch.inf, "amax")
     return loss, int((best_right > best_wrong).sum()), g
 
 
