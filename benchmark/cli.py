@@ -289,6 +289,7 @@ def _evaluate_assembly(args, tasks, policies, seeds, budget, device, results_dir
         if getattr(get_task(args.reward_task), "kind", "conformity") != "conformity":
             raise ConfigError(f"--reward-task {args.reward_task!r} is not a conformity task")
     data = _open_data(args.data, args.assets) if train_reward else None
+    furniture_seed = _furniture_seed(args)  # procedural ids: --data's furniture
     trained: dict = {}
     out = []
     for t in tasks:
@@ -322,7 +323,7 @@ def _evaluate_assembly(args, tasks, policies, seeds, budget, device, results_dir
                     reward_kwargs=rkw, episodes=args.episodes,
                     results_dir=results_dir, record_dir=args.record, on_furniture=each,
                     checkpoint=checkpoint(p), reward_training=reward_training,
-                    options=options, furniture_seed=_furniture_seed(args))
+                    options=options, furniture_seed=furniture_seed)
                 m = rec["metrics"]
                 console.print(
                     f"  {t} / {p} / seed {s}: success {_fmt(m['success_rate'])}, correct "

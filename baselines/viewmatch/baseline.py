@@ -20,12 +20,12 @@ import numpy as np
 
 from baselines.viewmatch.ranking import (
     decision_members,
-    decision_win_rate,
     decisions_or_none,
     epoch_batches,
     listwise_loss,
 )
 from benchmark.data import PairSet
+from benchmark.decision_ranks import win_rate as decision_win_rate
 from benchmark.interfaces import Baseline
 from benchmark.progress import track
 from benchmark.registry import get_task, register_baseline
@@ -173,14 +173,11 @@ class ViewMatch(Baseline):
             self.settings = replace(self.settings, train_pool=self.opts["train_pool"])
         if self.opts.get("train_azimuths") is not None:
             self.settings = replace(self.settings, train_azimuths=int(self.opts["train_azimuths"]))
-        if self.opts.get("lr") is not None:
-            try:
-                lr = float(self.opts["lr"])
-            except ValueError:
-                lr = float("nan")
-            if not 0.0 < lr < 1.0:
-                raise ConfigError(f"{self.name}: lr={self.opts['lr']!r}: expected a number in "
-                                  "(0, 1)")
+        lr = self.check_float_option("lr", 0.0, strict=True)
+        if lr is not None:
+            if lr >= 1.0:
+                raise ConfigError(f"{self.name}: lr={self.opts['lr']!r}: expected a number "
+                                  "below 1")
             self.settings = replace(self.settings, lr=lr)
         self._splatter = None
 
@@ -261,6 +258,9 @@ class ViewMatch(Baseline):
         labels = torch.from_numpy(f["label"].to_numpy(np.float32))
         val = self._val_pairs(pairs)
         members = decision_members(f, self.name) if self.loss == "listwise" else None
+        # the validation pairs' decisions, for the curve (None: not ranking pairs)
+        val_groups = (decisions_or_none(val.frame["pair_id"])
+                      if members is not None and val is not None else None)
         load_s = time.perf_counter() - t_load
 
         n = len(pairs)
@@ -346,10 +346,9 @@ class ViewMatch(Baseline):
                     curves["val_accuracy"].append(float(((vs >= 0.5) == (y_val == 1)).mean()))
                     curves["val_auroc"].append(_auroc(y_val, vs))
                     if members is not None:
-                        groups = decisions_or_none(val.frame["pair_id"])
                         curves["val_decision_win_rate"].append(
-                            None if groups is None else
-                            decision_win_rate(groups, val.labels, vs))
+                            None if val_groups is None else
+                            decision_win_rate(val_groups, val.labels, vs))
                 else:
                     for key in ("val_loss", "val_accuracy", "val_auroc",
                                 "val_decision_win_rate"):
@@ -411,13 +410,12 @@ class ViewMatch(Baseline):
         if groups is None:
             return cap_pairs(val, self.settings.val_pairs, rng)
         # whole decisions (a decision's win needs all its pairs), as many as hold val_pairs
-        keys = np.unique(groups)
-        sizes = dict(zip(*np.unique(groups, return_counts=True), strict=True))
+        keys, sizes = np.unique(groups, return_counts=True)
         chosen, total = [], 0
-        for g in keys[rng.permutation(len(keys))]:
+        for g in rng.permutation(len(keys)):
             if total >= self.settings.val_pairs:
                 break
-            chosen.append(g)
+            chosen.append(keys[g])
             total += sizes[g]
         return val.subset(np.flatnonzero(np.isin(groups, chosen)))
 

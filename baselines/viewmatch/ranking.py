@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from benchmark.decision_ranks import win_rate as decision_win_rate  # noqa: F401 - re-exported
 from benchmark.tasks import decision_of
 from builder.errors import ConfigError, DatasetError
 
@@ -31,7 +30,7 @@ def epoch_batches(n: int, per_epoch: int, batch_size: int, order, members=None) 
     ``order``.
 
     ``members`` ``None``: ``per_epoch`` of the ``n`` pairs in batches of ``batch_size``.
-    Else ``(decisions, local)`` of :meth:`ViewMatch._decisions`: whole decisions in a
+    Else ``(decisions, local)`` of :func:`decision_members`: whole decisions in a
     permutation, each batch the next decisions until it holds ``batch_size`` pairs or
     more, until ``per_epoch`` pairs are taken. Each batch is ``(m,) int64``.
     """
@@ -97,7 +96,6 @@ def listwise_loss(logits, labels, decision):
     best_right = per_decision(torch.where(labels > 0, lg, -torch.inf), -torch.inf, "amax")
     best_wrong = per_decision(torch.where(labels > 0, -torch.inf, lg), -torch.inf, "amax")
     return loss, int((best_right > best_wrong).sum()), g
-
 
 
 def decision_members(frame, name: str = "viewmatch") -> tuple[list, np.ndarray]:
