@@ -273,6 +273,12 @@ def _evaluate_assembly(args, tasks, policies, seeds, budget, device, results_dir
     furniture = [s.strip() for s in args.furniture.split(",") if s.strip()] if args.furniture \
         else None
     reward_kwargs = {"learned2d": _learned2d_kwargs(args)}
+    if args.reward_seed is not None:
+        # a checkpoint refuses another seed's run: this names the one it was trained with
+        if not args.reward_checkpoint:
+            raise ConfigError("--reward-seed is the seed of a --reward-checkpoint's model; "
+                              "without one the reward is trained with each run's seed")
+        reward_kwargs["learned2d"]["seed"] = args.reward_seed
     log.info("assembly: tasks %s; policies %s; seeds %s; budget %s; device %s; learned2d "
              "model %s", ", ".join(tasks), ", ".join(policies), seeds, budget.name, device,
              args.reward_model)
@@ -503,7 +509,7 @@ def _env_reward(args) -> tuple[dict | None, str]:
     """The environment commands' ``--reward`` options: provider kwargs and a title."""
     if args.reward == "learned2d":
         kw = _learned2d_kwargs(args)
-        if args.reward_seed:  # evaluate takes it from --seeds
+        if args.reward_seed:  # evaluate: from --seeds, unless its own --reward-seed
             kw["seed"] = args.reward_seed
         return kw, (
             f"learned2d ({args.reward_model}, {args.reward_draws} draw(s) of "
@@ -669,6 +675,9 @@ def parser() -> argparse.ArgumentParser:
                         "--reward-checkpoint is given (default: the assembly task's own, "
                         "conformity-progress for assembly, conformity-ivar for "
                         "assembly-thesis)")
+    g.add_argument("--reward-seed", type=cliargs.SEED, default=None, metavar="K",
+                   help="the seed of the --reward-checkpoint's model (default: each run's "
+                        "--seeds value): one fixed reward under policies of several seeds")
     g.add_argument("--record", metavar="DIR", default=None,
                    help="write each furniture's first episode as MCAP under DIR")
     p.add_argument("--option", action="append", metavar="NAME=VALUE",

@@ -233,6 +233,35 @@ def test_learned2d_goal_view_scores_at_the_goal_drawings_azimuth(table, syntheti
             Learned2D(table, goal=env.goal, **{"model": "silhouette", **bad})
 
 
+def test_reward_seed_runs_one_checkpoint_under_policies_of_other_seeds(synthetic_data,
+                                                                       tmp_path, capsys):
+    """A reward checkpoint refuses a run of another seed; ``--reward-seed`` names the seed
+    it was trained with, so policies of seeds 1-2 run against the one seed-0 reward, and
+    the result records both seeds."""
+    import json
+
+    from benchmark import runner
+    from benchmark.cli import main
+
+    runner.run_one(synthetic_data, "conformity", "viewmatch", 0, get_budget("smoke"), "cpu",
+                   results_dir=tmp_path)
+    ckpt = str(tmp_path / "models" / "conformity__viewmatch__seed0" / "model.pt")
+    run = ["evaluate", "--tasks", "assembly", "--furniture", FID, "--baselines",
+           "greedy-learned2d", "--budget", "smoke", "--episodes", "1", "--device", "cpu",
+           "--reward-model", "viewmatch", "--reward-points", "256", "--results",
+           str(tmp_path / "runs")]
+    assert main([*run, "--seeds", "1", "--reward-checkpoint", ckpt]) == 2
+    assert "trained with seed 0" in capsys.readouterr().err
+    assert main([*run, "--seeds", "1", "--reward-seed", "0"]) == 2  # no checkpoint
+    assert "--reward-seed is the seed of a --reward-checkpoint" in capsys.readouterr().err
+    assert main([*run, "--seeds", "1,2", "--reward-checkpoint", ckpt, "--reward-seed", "0"]) == 0
+    for k in (1, 2):
+        rec = json.loads((tmp_path / "runs" / f"assembly__greedy-learned2d__seed{k}.json")
+                         .read_text())
+        assert rec["seed"] == k and rec["env"]["reward_kwargs"]["seed"] == 0
+        assert rec["env"]["reward_kwargs"]["checkpoint"] == ckpt
+
+
 def test_learned2d_score_floor_keeps_the_margins_of_rejected_states(table):
     """``score_floor``: scores are clipped to ``[floor, 1 - floor]`` before the logit; the
     default 1e-9 makes every state the model rejects by more than ~20.7 one value, a
