@@ -248,6 +248,9 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--budget", default="cpu",
                     help="with --data: the budget whose image size, points and work to use")
     ap.add_argument("--encoder", choices=sorted(POINT_ENCODERS), default="ppfnet")
+    ap.add_argument("--objective", choices=["labels", "pairing"], default="labels",
+                    help="with --data: 'labels' (each encoder on its labels) or 'pairing' "
+                         "(then both together: which drawing shows which complete cloud)")
     ap.add_argument("--out", metavar="FILE", default=None,
                     help="default: pretrained/<encoder>-modelnet40.pt")
     ap.add_argument("--epochs", type=int, default=10)
@@ -277,6 +280,9 @@ def main(argv: list[str] | None = None) -> int:
                 raise ConfigError(f"--{name.replace('_', '-')} must be >= 1")
         if args.data:
             return _own(args)
+        if args.objective != "labels":
+            raise ConfigError("--objective pairing pairs a built dataset's drawings with its "
+                              "clouds: it needs --data")
         device = resolve_device(args.device)
         found = find_meshes(args.modelnet40, args.limit_per_class)
         print(f"{args.modelnet40}: {len(found['classes'])} classes, {len(found['train'])} "
@@ -315,7 +321,8 @@ def _own(args) -> int:
     s = settings_for(args.budget)
     info = pretraining.ensure_pretrained(data, s, args.budget, args.encoder,
                                           encoder_kwargs(args.encoder, s), threads=args.threads,
-                                          seed=args.seed, root=args.out)
+                                          seed=args.seed, root=args.out,
+                                          objective=args.objective)
     for key in ("resnet_weights", "point_weights"):
         print(f"{'cached' if info['cached'][key] else 'wrote'} {info[key]}", file=sys.stderr)
     print(f"pretraining took {info['seconds']:.0f} s", file=sys.stderr)

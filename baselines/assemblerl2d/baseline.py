@@ -31,6 +31,7 @@ from baselines.assemblerl2d.model_card import (
     _file_id,
     write_model_card,
 )
+from baselines.assemblerl2d.pretraining import OBJECTIVES as PRETRAIN_OBJECTIVES
 from benchmark.data import BenchmarkData, PairSet
 from benchmark.interfaces import Baseline
 from benchmark.registry import get_task, register_baseline
@@ -58,6 +59,10 @@ class AssembleRL2D(Baseline):
                       "'auto' (the cpu budget's default: on this dataset's train split, "
                       "cached by fingerprint), 'none', or a built dataset folder to "
                       "pretrain on (its train furniture must not be evaluated here)",
+        "pretrain_objective": "what the own-data pretraining trains: 'labels' (default: each "
+                              "encoder on its labels) or 'pairing' (then both together on "
+                              "which drawing shows which complete cloud; "
+                              "assemblerl2d/pairing.py)",
         "epochs": "training epochs (default: the budget's)",
         "pairs_per_epoch": "training pairs per epoch over all class models (default: the "
                            "budget's settings; at most the training pairs)",
@@ -78,6 +83,10 @@ class AssembleRL2D(Baseline):
         self.checkpoint_meta: dict | None = None
         self.point_meta: dict | None = None
         self.pretraining: dict | None = None
+        objective = self.opts.get("pretrain_objective")
+        if objective is not None and objective not in PRETRAIN_OBJECTIVES:
+            raise ConfigError(f"--option pretrain_objective={objective}: expected one of "
+                              f"{', '.join(PRETRAIN_OBJECTIVES)}")
         if self.opts.get("checkpoint") and (
             self.opts.get("resnet_weights") or self.opts.get("point_weights")
         ):
@@ -184,7 +193,11 @@ class AssembleRL2D(Baseline):
             return {"source": "given", "resnet_weights": self.opts.get("resnet_weights"),
                     "point_weights": self.opts.get("point_weights")}
         mode = self.opts.get("pretrained") or ("auto" if self.budget.name == "cpu" else "none")
+        objective = self.opts.get("pretrain_objective")
         if mode == "none":
+            if objective is not None:
+                raise ConfigError("--option pretrain_objective applies to own-data "
+                                  "pretraining, which this run does not use (pretrained=none)")
             return {"source": "none"}
         # lazy: torch is heavy; only code that builds a model imports it
         from baselines.assemblerl2d import pretraining
@@ -201,7 +214,8 @@ class AssembleRL2D(Baseline):
                     f"{', '.join(leak[:3])}{' ...' if len(leak) > 3 else ''}, held out here")
         info = pretraining.ensure_pretrained(
             data, self.settings, self.budget.name, self.encoder,
-            self.encoder_kwargs(self.settings), threads=threads_of(self.settings))
+            self.encoder_kwargs(self.settings), threads=threads_of(self.settings),
+            objective=objective or "labels")
         self.opts["resnet_weights"] = info["resnet_weights"]
         self.opts["point_weights"] = info["point_weights"]
         return {"source": "own", "dataset": data.describe(), **info}

@@ -38,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-from builder.errors import DatasetError
+from builder.errors import ConfigError, DatasetError
 from builder.geometry import rng_for, stable_seed
 from builder.store import atomic_write_text
 
@@ -46,6 +46,13 @@ DRAWING_FORMAT = "assembly2d.drawing-encoder"
 POINT_FORMAT = "assembly2d.point-encoder"  # the same as baselines.pretrain.FORMAT
 AZIMUTH_BINS = 12
 COUNT_BINS = 4
+#: What each pretraining objective trains (``ensure_pretrained``'s ``objective``).
+OBJECTIVES = {
+    "labels": "each encoder alone, a cross-entropy head per label",
+    "pairing": "both encoders together, from the label-pretrained ones: which drawing shows "
+               "which complete cloud among training furniture of one class (contrastive; "
+               "baselines/assemblerl2d/pairing.py)",
+}
 #: Pretraining work per budget: (epochs, drawings per epoch, clouds per epoch).
 WORK = {"smoke": (1, 64, 64), "cpu": (3, 4_000, 4_000), "full": (10, None, None)}
 
@@ -284,6 +291,7 @@ CARD = """# Pretrained {what} ({encoder}), assembly2d own-data stand-in
 
 - Source: `{dataset}` version {version}, fingerprint `{fingerprint}`, **train split only**
   ({n_examples} examples; no validation or test furniture).
+- Objective: {objective}.
 - Labels (free, from the builder's tables): {labels}.
 - Training: {epochs} epochs of {per_epoch} examples, batch {batch_size}, AdamW lr {lr:g},
   linear annealing, seed {seed}; {seconds:.0f} s.
@@ -307,6 +315,7 @@ def save(blob: dict, path: str | Path) -> Path:
     drawing = blob["format"] == DRAWING_FORMAT
     text = CARD.format(
         what="drawing encoder" if drawing else "point encoder", encoder=blob["encoder"],
+        objective=OBJECTIVES[blob.get("objective", "labels")],
         dataset=blob["dataset"]["name"], version=blob["dataset"]["version"],
         fingerprint=blob["dataset"]["fingerprint"], n_examples=blob["n_examples"],
         labels=", ".join(f"{k} ({n} classes)" for k, n in blob["labels"].items()),
@@ -327,19 +336,25 @@ def cache_dir() -> Path:
 
 
 def ensure_pretrained(data, settings, budget_name: str, encoder: str, encoder_kwargs: dict,
-                      *, threads: int, seed: int = 8, root: Path | None = None) -> dict:
+                      *, threads: int, seed: int = 8, root: Path | None = None,
+                      objective: str = "labels") -> dict:
     """Paths of the own-data checkpoints of ``data``, pretrained now if not cached.
 
     Keyed by the dataset fingerprint, the encoder, its configuration and the inputs'
     sizes, so a cached file is only reused for the same data and shapes. ``root``:
-    instead of :func:`cache_dir`.
+    instead of :func:`cache_dir`. ``objective``: ``labels``, or ``pairing`` (the label
+    checkpoints, then :func:`baselines.assemblerl2d.pairing.pretrain_pairing` from them).
 
     Returns
     -------
     info : dict
         ``resnet_weights``, ``point_weights`` (paths), ``seconds`` (pretraining time
-        spent in this call; 0 when both were cached), ``cached`` (bools).
+        spent in this call; 0 when both were cached), ``cached`` (bools),
+        ``objective``.
     """
+    if objective not in OBJECTIVES:
+        raise ConfigError(f"pretraining objective {objective!r}: expected one of "
+                          f"{', '.join(OBJECTIVES)}")
     epochs, n_views, n_clouds = WORK.get(budget_name, WORK["cpu"])
     kw = "-".join(f"{k}{v}" for k, v in sorted(encoder_kwargs.items())).replace(
         " ", "").replace("(", "").replace(")", "").replace(",", "_")
@@ -354,5 +369,23 @@ def ensure_pretrained(data, settings, budget_name: str, encoder: str, encoder_kw
     if not pts.is_file():
         save(pretrain_points(data, settings, encoder, encoder_kwargs, epochs=epochs,
                              per_epoch=n_clouds, seed=seed, threads=threads), pts)
+    if objective == "pairing":
+        # lazy: the second stage's module, only when it runs
+        from baselines.assemblerl2d import pairing
+
+        p_epochs, p_pairs = pairing.WORK.get(budget_name, pairing.WORK["cpu"])
+        tag = f"-pairing-e{p_epochs}-n{p_pairs}"
+        p_draw, p_pts = (x.with_name(x.stem + tag + ".pt") for x in (draw, pts))
+        for key, path in (("resnet_weights", p_draw), ("point_weights", p_pts)):
+            cached[key] = cached[key] and path.is_file()
+        if not (p_draw.is_file() and p_pts.is_file()):
+            got = pairing.pretrain_pairing(
+                data, settings, encoder, encoder_kwargs, resnet_weights=str(draw),
+                point_weights=str(pts), epochs=p_epochs, per_epoch=p_pairs, seed=seed,
+                threads=threads)
+            save(got[0], p_draw)
+            save(got[1], p_pts)
+        draw, pts = p_draw, p_pts
     return {"resnet_weights": str(draw), "point_weights": str(pts),
-            "seconds": round(time.perf_counter() - t0, 3), "cached": cached}
+            "seconds": round(time.perf_counter() - t0, 3), "cached": cached,
+            "objective": objective}

@@ -63,3 +63,82 @@ def test_baseline_starts_from_own_pretraining(synthetic_data, tmp_path, monkeypa
     plain = cls(seed=0, budget=get_budget("smoke"))
     assert plain._pretrain(get_task("conformity").pairs(synthetic_data, "train")) == {
         "source": "none"}
+
+
+def test_pairing_examples_are_complete_training_furniture(synthetic_data):
+    from baselines.assemblerl2d import pairing
+
+    fids, classes, states, views = pairing.pairing_examples(synthetic_data, "train", 4)
+    st = synthetic_data.states.set_index("state_id")
+    assert (st.loc[states, "kind"] == "complete").all()
+    assert (st.loc[states, "split"] == "train").all()
+    assert list(st.loc[states, "furniture_id"]) == list(fids) == sorted(fids)
+    v = synthetic_data.views.set_index("view_id")
+    assert views.shape == (len(fids), 4)
+    for f, row in zip(fids, views, strict=True):
+        assert (v.loc[list(row), "furniture_id"] == f).all()
+    again = pairing.pairing_examples(synthetic_data, "train", 4)
+    assert (again[3] == views).all()
+
+
+def test_contrastive_loss_hand_computed():
+    from baselines.assemblerl2d.pairing import contrastive_loss
+
+    d = torch.tensor([[1.0, 0.0], [0.0, 2.0]])
+    c = torch.tensor([[3.0, 0.0], [1.0, 1.0]])
+    loss, logits = contrastive_loss(d, c, torch.tensor(0.0))
+    cos = torch.tensor([[1.0, 2 ** -0.5], [0.0, 2 ** -0.5]])
+    torch.testing.assert_close(logits, cos)
+    rows = -torch.log_softmax(cos, 1).diagonal().mean()
+    cols = -torch.log_softmax(cos.T, 1).diagonal().mean()
+    torch.testing.assert_close(loss, (rows + cols) / 2)
+
+
+def test_pairing_pretraining_is_seeded_starts_from_the_labels_and_is_recorded(
+        synthetic_root, synthetic_data, tmp_path, monkeypatch, capsys):
+    argv = ["--data", str(synthetic_root), "--budget", "smoke", "--threads", "1"]
+    assert pretrain.main([*argv, "--out", str(tmp_path / "a"), "--objective", "pairing"]) == 0
+    files = sorted((tmp_path / "a").rglob("*-pairing-*.pt"))
+    assert len(files) == 2 and all(f.with_name(f.stem + ".README.md").is_file() for f in files)
+    assert pretrain.main([*argv, "--out", str(tmp_path / "b"), "--objective", "pairing"]) == 0
+    for f in files:
+        a = torch.load(f, weights_only=True)
+        b = torch.load(tmp_path / "b" / f.relative_to(tmp_path / "a"), weights_only=True)
+        assert all(torch.equal(v, b["state_dict"][k]) for k, v in a["state_dict"].items())
+        assert a["objective"] == "pairing" and a["split"] == "train"
+        start = torch.load(a["start"]["resnet_weights" if "resnet" in f.name else
+                                      "point_weights"], weights_only=True)
+        assert start.get("objective", "labels") == "labels"  # the first stage's
+        # trained from there: the weights moved
+        assert any(not torch.equal(v, start["state_dict"][k]) for k, v in a["state_dict"].items()
+                   if v.is_floating_point())
+        assert "pairing" in f.with_name(f.stem + ".README.md").read_text()
+        curves = a["curves"]
+        assert len(curves["val_top1"]) == len(curves["epoch"]) == 1
+        assert 0 <= curves["val_top1"][0] <= 1 and 0 < curves["val_chance"][0] <= 1
+    capsys.readouterr()
+    assert pretrain.main(["--modelnet40", str(tmp_path), "--objective", "pairing"]) == 2
+    assert "needs --data" in capsys.readouterr().err
+    # the baseline: the option picks the pairing checkpoints and the record says so
+    monkeypatch.setenv("ASSEMBLY2D_PRETRAINED", str(tmp_path / "a"))
+    cls = get_baseline("assemblerl2d-all")
+    m = cls(seed=0, budget=get_budget("smoke"),
+            options={"pretrained": "auto", "pretrain_objective": "pairing"})
+    info = m._pretrain(get_task("conformity").pairs(synthetic_data, "train"))
+    assert info["objective"] == "pairing" and info["cached"] == {"resnet_weights": True,
+                                                                "point_weights": True}
+    assert "-pairing-" in info["resnet_weights"] and "-pairing-" in info["point_weights"]
+
+
+def test_pretrain_objective_option_is_checked():
+    import pytest
+
+    from builder.errors import ConfigError
+
+    cls = get_baseline("assemblerl2d")
+    with pytest.raises(ConfigError, match="pretrain_objective=design"):
+        cls(seed=0, budget=get_budget("smoke"), options={"pretrain_objective": "design"})
+    m = cls(seed=0, budget=get_budget("smoke"),
+            options={"pretrained": "none", "pretrain_objective": "pairing"})
+    with pytest.raises(ConfigError, match="pretrained=none"):
+        m._pretrain(None)
