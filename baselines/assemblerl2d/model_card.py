@@ -188,6 +188,7 @@ def write_model_card(path: str | Path, model: AssembleRL2D, record: dict,
         "peak_rss_mb": "–" if rep.get("peak_rss_mb") is None else f"{rep['peak_rss_mb']:.0f}",
         "resnet_weights": (cfg.get("resnet_weights") or {}).get("path", "none (random init)"),
         "point_weights": (cfg.get("point_weights") or {}).get("path", "none (random init)"),
+        "pretraining": _pretraining_line(rep.get("pretraining")),
         "checkpoint": str(checkpoint),
         "code_version": record["code_version"],
         "class_table": class_table(record),
@@ -199,6 +200,19 @@ def write_model_card(path: str | Path, model: AssembleRL2D, record: dict,
     template = resources.files("baselines").joinpath(CARD_TEMPLATE).read_text(encoding="utf-8")
     text = string.Template(template).substitute(values)
     return atomic_write_text(path, text)
+
+
+def _pretraining_line(pre: dict | None) -> str:
+    """The card's account of where the encoders' weights came from."""
+    pre = pre or {}
+    if pre.get("source") == "own":
+        d = pre.get("dataset") or {}
+        return (f"own data, the train split of {d.get('name', '?')} {d.get('version', '?')} "
+                f"(objective `{pre.get('objective', 'labels')}`; "
+                "baselines/assemblerl2d/pretraining.py)")
+    if pre.get("source") == "given":
+        return "weights given to the run (`resnet_weights` / `point_weights`)"
+    return "none"
 
 
 # ----------------------------------------------------------------------- variants

@@ -39,8 +39,8 @@ def test_registered_variants():
         assert issubclass(cls, AssembleRL2D) and cls.trains
         assert (cls.encoder, cls.per_class) == (enc, per_class)
         assert set(cls.options) == {"checkpoint", "resnet_weights", "point_weights",
-                                    "pretrained", "epochs", "pairs_per_epoch", "val_pairs",
-                                    "train_pool", "lr_scale"}
+                                    "pretrained", "pretrain_objective", "epochs",
+                                    "pairs_per_epoch", "val_pairs", "train_pool", "lr_scale"}
     assert torch_seed_of(0) == 8  # the thesis' seed
 
 

@@ -142,3 +142,14 @@ def test_pretrain_objective_option_is_checked():
             options={"pretrained": "none", "pretrain_objective": "pairing"})
     with pytest.raises(ConfigError, match="pretrained=none"):
         m._pretrain(None)
+
+
+def test_model_card_says_which_pretraining():
+    from baselines.assemblerl2d.model_card import _pretraining_line
+
+    own = {"source": "own", "objective": "pairing",
+           "dataset": {"name": "assembly2d", "version": "2.3.0"}}
+    assert "assembly2d 2.3.0" in _pretraining_line(own) and "`pairing`" in _pretraining_line(own)
+    assert "`labels`" in _pretraining_line({**own, "objective": "labels"})
+    assert "given" in _pretraining_line({"source": "given"})
+    assert _pretraining_line(None) == _pretraining_line({"source": "none"}) == "none"
