@@ -22,7 +22,8 @@ and trains them together on the one label that ties a drawing to a cloud, the **
 
 Only complete states are used (an incomplete state of F is not "the cloud of F's
 drawing"), and no validation or test furniture is trained on. The encoders keep their
-checkpoint formats, so ``resnet_weights`` / ``point_weights`` load them unchanged.
+checkpoint formats (:func:`baselines.assemblerl2d.pretraining.ensure_pretrained` writes
+them), so ``resnet_weights`` / ``point_weights`` load them unchanged.
 """
 
 from __future__ import annotations
@@ -33,7 +34,6 @@ import time
 
 import numpy as np
 
-from baselines.assemblerl2d.pretraining import DRAWING_FORMAT, POINT_FORMAT, _common
 from builder.errors import DatasetError
 from builder.geometry import rng_for, stable_seed
 
@@ -188,12 +188,18 @@ def pretrain_pairing(data, settings, encoder: str, encoder_kwargs: dict, *,
                      resnet_weights: str | None, point_weights: str | None, epochs: int,
                      per_epoch: int, batch_size: int = BATCH, lr: float = LR, seed: int = 8,
                      threads: int = 1, subsets: int = SUBSETS) -> tuple[dict, dict]:
-    """Both encoders trained to pair drawings with complete clouds; their checkpoints.
+    """Both encoders trained to pair drawings with complete clouds.
 
     ``resnet_weights`` / ``point_weights``: where the encoders start (the label
-    pretraining's checkpoints; ``None``: random initialization). Returns the drawing
-    encoder's and the point encoder's checkpoint dicts (formats of
-    :mod:`baselines.assemblerl2d.pretraining`, ``objective: "pairing"``).
+    pretraining's checkpoints; ``None``: random initialization).
+
+    Returns
+    -------
+    drawing, point : dict
+        Each encoder's ``state_dict`` and metadata (``objective: "pairing"``, ``curves``,
+        ``labels``, ...); :func:`baselines.assemblerl2d.pretraining.ensure_pretrained`
+        adds the checkpoint format and the common fields (kept there, so that this
+        module does not import it back).
     """
     # lazy: torch is heavy; only code that builds a model imports it
     import torch
@@ -279,12 +285,13 @@ def pretrain_pairing(data, settings, encoder: str, encoder_kwargs: dict, *,
         "classes": names, "n_examples": len(fids), "views_per_furniture": view_ids.shape[1],
         "subsets": subsets, "start": {"resnet_weights": resnet_weights,
                                       "point_weights": point_weights},
-        **_common(data, epochs, per_epoch, batch_size, lr, seed, curves),
+        "epochs": epochs, "per_epoch": per_epoch, "batch_size": batch_size, "lr": lr,
+        "seed": seed, "curves": curves,
     }
-    drawing = {"format": DRAWING_FORMAT, "encoder": "resnet18",
+    drawing = {"encoder": "resnet18",
                "state_dict": {k: v.detach().cpu() for k, v in img_enc.state_dict().items()},
                "image_size": settings.image_size, **common}
-    point = {"format": POINT_FORMAT, "encoder": encoder, "encoder_config": pt_enc.config(),
+    point = {"encoder": encoder, "encoder_config": pt_enc.config(),
              "state_dict": {k: v.detach().cpu() for k, v in pt_enc.state_dict().items()},
              "n_points": settings.n_points, **common}
     return drawing, point

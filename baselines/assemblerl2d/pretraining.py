@@ -383,8 +383,11 @@ def ensure_pretrained(data, settings, budget_name: str, encoder: str, encoder_kw
                 data, settings, encoder, encoder_kwargs, resnet_weights=str(draw),
                 point_weights=str(pts), epochs=p_epochs, per_epoch=p_pairs, seed=seed,
                 threads=threads)
-            save(got[0], p_draw)
-            save(got[1], p_pts)
+            for blob, fmt, path in zip(got, (DRAWING_FORMAT, POINT_FORMAT), (p_draw, p_pts),
+                                       strict=True):
+                save({"format": fmt, **blob, **_common(
+                    data, blob["epochs"], blob["per_epoch"], blob["batch_size"], blob["lr"],
+                    blob["seed"], blob["curves"])}, path)
         draw, pts = p_draw, p_pts
     return {"resnet_weights": str(draw), "point_weights": str(pts),
             "seconds": round(time.perf_counter() - t0, 3), "cached": cached,
