@@ -158,7 +158,7 @@ def pretrain(
     from baselines import models
 
     # lazy: torch is heavy; only code that builds a model imports it
-    from baselines.assemblerl2d.training import torch_context
+    from baselines.assemblerl2d.training import anneal, torch_context
 
     with torch_context(device, threads):
         with torch.random.fork_rng(devices=[]):
@@ -178,8 +178,7 @@ def pretrain(
                         "test_accuracy": [], "seconds": []}
         for epoch in range(1, epochs + 1):
             t0 = time.perf_counter()
-            for g in opt.param_groups:
-                g["lr"] = (1 - (epoch - 1) / epochs) * lr
+            anneal(opt, epoch, epochs, lr)
             net.train()
             loss_sum = right = 0.0
             for (idx,) in loader:
@@ -234,6 +233,9 @@ def _accuracy(enc, head, points, normals, labels, batch_size: int, device: str):
 
 def parser() -> argparse.ArgumentParser:
     # lazy: torch is heavy; only code that builds a model imports it
+    from baselines.assemblerl2d.pretraining import OBJECTIVES
+
+    # lazy: torch is heavy; only code that builds a model imports it
     from baselines.models import POINT_ENCODERS
 
     ap = argparse.ArgumentParser(prog="python -m baselines.pretrain",
@@ -248,7 +250,7 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--budget", default="cpu",
                     help="with --data: the budget whose image size, points and work to use")
     ap.add_argument("--encoder", choices=sorted(POINT_ENCODERS), default="ppfnet")
-    ap.add_argument("--objective", choices=["labels", "pairing"], default="labels",
+    ap.add_argument("--objective", choices=list(OBJECTIVES), default="labels",
                     help="with --data: 'labels' (each encoder on its labels) or 'pairing' "
                          "(then both together: which drawing shows which complete cloud)")
     ap.add_argument("--out", metavar="FILE", default=None,

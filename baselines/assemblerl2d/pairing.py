@@ -107,23 +107,9 @@ def _load(data, settings, state_ids, view_ids, subsets: int):
     return views, torch.from_numpy(pts), torch.from_numpy(nrm)
 
 
-def _held(points, normals, encoder):
-    """The clouds as :class:`~baselines.assemblerl2d.training.Inputs` with cached geometry."""
-    # lazy: torch is heavy; only code that builds a model imports it
-    import torch
-
-    # lazy: torch is heavy; only code that builds a model imports it
-    from baselines.assemblerl2d.training import Inputs, attach_geometry
-
-    return attach_geometry(Inputs(
-        view_index=torch.zeros(0, dtype=torch.long), state_index=torch.zeros(0),
-        labels=torch.zeros(0), classes=np.empty(0, object), views=torch.zeros(0),
-        points=points, normals=normals), encoder)
-
-
-def retrieval(image_enc, point_enc, views, held, classes, subsets: int) -> dict:
+def retrieval(image_enc, point_enc, views, held, classes) -> dict:
     """Within-class top-1 retrieval of each furniture's first drawing among its class's
-    complete clouds (subset 0), eval mode.
+    complete clouds (``held``: one cloud a furniture, in ``classes``' order), eval mode.
 
     Returns
     -------
@@ -141,7 +127,7 @@ def retrieval(image_enc, point_enc, views, held, classes, subsets: int) -> dict:
 
     image_enc.eval()
     point_enc.eval()
-    rows = torch.arange(len(classes)) * subsets
+    rows = torch.arange(len(classes))
     with torch.no_grad():
         d = torch.cat([image_enc(models.normalize(views[s : s + 64, 0]))
                        for s in range(0, len(classes), 64)])
@@ -208,7 +194,13 @@ def pretrain_pairing(data, settings, encoder: str, encoder_kwargs: dict, *,
     from baselines import models
 
     # lazy: torch is heavy; only code that builds a model imports it
-    from baselines.assemblerl2d.training import batch_geometry, make_optimizer, torch_context
+    from baselines.assemblerl2d.training import (
+        anneal,
+        batch_geometry,
+        cloud_inputs,
+        make_optimizer,
+        torch_context,
+    )
 
     fids, classes, state_ids, view_ids = pairing_examples(data, "train")
     try:
@@ -223,10 +215,10 @@ def pretrain_pairing(data, settings, encoder: str, encoder_kwargs: dict, *,
             pt_enc = models.point_encoder(encoder, **encoder_kwargs)
         if point_weights is not None:
             models.load_point_weights(pt_enc, point_weights)
-        held = _held(pts, nrm, pt_enc)
+        held = cloud_inputs(pts, nrm, pt_enc)
         if val is not None:
             v_views, v_pts, v_nrm = _load(data, settings, val[2], val[3][:, :1], 1)
-            v_held, v_classes = _held(v_pts, v_nrm, pt_enc), val[1]
+            v_held, v_classes = cloud_inputs(v_pts, v_nrm, pt_enc), val[1]
         scale = torch.nn.Parameter(torch.tensor(math.log(1 / INIT_TEMPERATURE)))
         opt = make_optimizer([*img_enc.parameters(), *pt_enc.parameters(), scale])
         gen = torch.Generator().manual_seed(stable_seed("pairing", seed) % (1 << 63))
@@ -242,8 +234,7 @@ def pretrain_pairing(data, settings, encoder: str, encoder_kwargs: dict, *,
                         "logit_scale": [], "val_top1": [], "val_chance": []}
         for epoch in range(1, epochs + 1):
             t0 = time.perf_counter()
-            for g in opt.param_groups:
-                g["lr"] = (1 - (epoch - 1) / epochs) * lr
+            anneal(opt, epoch, epochs, lr)
             img_enc.train()
             pt_enc.train()
             loss_sum, right, seen = 0.0, 0.0, 0
@@ -271,7 +262,7 @@ def pretrain_pairing(data, settings, encoder: str, encoder_kwargs: dict, *,
             curves["loss"].append(loss_sum / seen)
             curves["accuracy_design"].append(right / seen)
             curves["logit_scale"].append(round(float(scale.detach()), 4))
-            r = retrieval(img_enc, pt_enc, v_views, v_held, v_classes, 1) if val is not None \
+            r = retrieval(img_enc, pt_enc, v_views, v_held, v_classes) if val is not None \
                 else {"top1": None, "chance": None}
             curves["val_top1"].append(r["top1"])
             curves["val_chance"].append(r["chance"])

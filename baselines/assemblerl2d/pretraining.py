@@ -126,7 +126,7 @@ def _train(encode, heads, inputs, labels: dict, *, epochs: int, per_epoch: int |
     from torch import nn
 
     # lazy: torch is heavy; only code that builds a model imports it
-    from baselines.assemblerl2d.training import make_optimizer
+    from baselines.assemblerl2d.training import anneal, make_optimizer
 
     n = len(next(iter(labels.values())))
     ys = {k: torch.from_numpy(v) for k, v in labels.items()}
@@ -138,8 +138,7 @@ def _train(encode, heads, inputs, labels: dict, *, epochs: int, per_epoch: int |
     steps = per_epoch or n
     for epoch in range(1, epochs + 1):
         t0 = time.perf_counter()
-        for g in opt.param_groups:
-            g["lr"] = (1 - (epoch - 1) / epochs) * lr
+        anneal(opt, epoch, epochs, lr)
         encode.train()
         heads.train()
         idx_all = torch.randperm(n, generator=order)
@@ -234,8 +233,8 @@ def pretrain_points(data, settings, encoder: str, encoder_kwargs: dict, *, epoch
 
     # lazy: torch is heavy; only code that builds a model imports it
     from baselines.assemblerl2d.training import (
-        attach_geometry,
         batch_geometry,
+        cloud_inputs,
         point_subset,
         torch_context,
     )
@@ -258,13 +257,7 @@ def pretrain_points(data, settings, encoder: str, encoder_kwargs: dict, *, epoch
             torch.default_generator.manual_seed(seed)
             enc = models.point_encoder(encoder, **encoder_kwargs)
             heads = nn.ModuleDict({k: nn.Linear(models.FEATURE_DIM, sizes[k]) for k in labels})
-        # lazy: torch is heavy; only code that builds a model imports it
-        from baselines.assemblerl2d.training import Inputs
-
-        held = attach_geometry(Inputs(
-            view_index=torch.zeros(0, dtype=torch.long), state_index=torch.zeros(0),
-            labels=torch.zeros(0), classes=np.empty(0, object), views=torch.zeros(0),
-            points=torch.from_numpy(pts), normals=torch.from_numpy(nrm)), enc)
+        held = cloud_inputs(torch.from_numpy(pts), torch.from_numpy(nrm), enc)
 
         def inputs(idx, _):
             return (held.points[idx], held.normals[idx], batch_geometry(held, idx, "cpu"))

@@ -121,6 +121,29 @@ class Inputs:
                        labels=self.labels[idx], classes=self.classes[mask])
 
 
+def anneal(opt, epoch: int, epochs: int, lr: float) -> float:
+    """The thesis' linear annealing: every group's rate ``(1 - (epoch - 1) / epochs) * lr``
+    for epoch ``epoch`` of ``epochs`` (from 1); returns the rate set."""
+    rate = (1 - (epoch - 1) / epochs) * lr
+    for g in opt.param_groups:
+        g["lr"] = rate
+    return rate
+
+
+def cloud_inputs(points: torch.Tensor, normals: torch.Tensor, encoder) -> Inputs:
+    """Clouds alone (no pairs, no drawings) as :class:`Inputs`, with the encoder's cached
+    geometry (:func:`attach_geometry`): the pretraining stages' point inputs.
+
+    Parameters
+    ----------
+    points, normals : (m, p, 3) float32 tensors
+    """
+    return attach_geometry(Inputs(
+        view_index=torch.zeros(0, dtype=torch.long), state_index=torch.zeros(0),
+        labels=torch.zeros(0), classes=np.empty(0, object), views=torch.zeros(0),
+        points=points, normals=normals), encoder)
+
+
 #: Per-state encoder inputs are cached up to this size (else computed per batch).
 GEOMETRY_CACHE_BYTES = 3 << 30
 
