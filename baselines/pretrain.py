@@ -232,7 +232,8 @@ def _accuracy(enc, head, points, normals, labels, batch_size: int, device: str):
 
 
 def parser() -> argparse.ArgumentParser:
-    # lazy: torch is heavy; only code that builds a model imports it
+    # lazy: importing the assemblerl2d package loads its baseline (~2.5 s), which users
+    # of this module's mesh functions need not pay
     from baselines.assemblerl2d.pretraining import OBJECTIVES
 
     # lazy: torch is heavy; only code that builds a model imports it

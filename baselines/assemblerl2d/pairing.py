@@ -184,8 +184,8 @@ def pretrain_pairing(data, settings, encoder: str, encoder_kwargs: dict, *,
     drawing, point : dict
         Each encoder's ``state_dict`` and metadata (``objective: "pairing"``, ``curves``,
         ``labels``, ...); :func:`baselines.assemblerl2d.pretraining.ensure_pretrained`
-        adds the checkpoint format and the common fields (kept there, so that this
-        module does not import it back).
+        adds the checkpoint format and the provenance (dataset, split, seconds; kept
+        there, so that this module does not import it back).
     """
     # lazy: torch is heavy; only code that builds a model imports it
     import torch

@@ -273,10 +273,15 @@ def pretrain_points(data, settings, encoder: str, encoder_kwargs: dict, *, epoch
     }
 
 
+def _provenance(data, curves: dict) -> dict:
+    """What every own-data checkpoint records beside its stage's own run fields."""
+    return {"source": "own", "dataset": data.describe(), "split": "train",
+            "seconds": round(sum(curves["seconds"]), 3)}
+
+
 def _common(data, epochs, per_epoch, batch_size, lr, seed, curves) -> dict:
-    return {"source": "own", "dataset": data.describe(), "split": "train", "epochs": epochs,
-            "per_epoch": per_epoch, "batch_size": batch_size, "lr": lr, "seed": seed,
-            "curves": curves, "seconds": round(sum(curves["seconds"]), 3)}
+    return {**_provenance(data, curves), "epochs": epochs, "per_epoch": per_epoch,
+            "batch_size": batch_size, "lr": lr, "seed": seed, "curves": curves}
 
 
 # ------------------------------------------------------------------------ files
@@ -378,9 +383,7 @@ def ensure_pretrained(data, settings, budget_name: str, encoder: str, encoder_kw
                 threads=threads)
             for blob, fmt, path in zip(got, (DRAWING_FORMAT, POINT_FORMAT), (p_draw, p_pts),
                                        strict=True):
-                save({"format": fmt, **blob, **_common(
-                    data, blob["epochs"], blob["per_epoch"], blob["batch_size"], blob["lr"],
-                    blob["seed"], blob["curves"])}, path)
+                save({"format": fmt, **blob, **_provenance(data, blob["curves"])}, path)
         draw, pts = p_draw, p_pts
     return {"resnet_weights": str(draw), "point_weights": str(pts),
             "seconds": round(time.perf_counter() - t0, 3), "cached": cached,
