@@ -71,6 +71,8 @@ class AssembleRL2D(Baseline):
         "train_pool": "'budget': the budget caps the training pairs; 'all': epochs draw "
                       "from every training pair (default: the budget's settings)",
         "lr_scale": "factor on every learning rate (default 1: the thesis' 1e-4 / 1e-3 / 1e-4)",
+        "mismatch": "share in [0, 1) of each training batch's pairs whose drawing is swapped "
+                    "for one of another furniture of the class, labelled 0 (default 0)",
     }
 
     def __init__(self, *, seed=0, budget=None, device="cpu", options=None):
@@ -96,6 +98,9 @@ class AssembleRL2D(Baseline):
         self.check_int_options("epochs", "pairs_per_epoch", "val_pairs")
         self.check_choice_option("train_pool", ("budget", "all"))
         self.check_float_option("lr_scale", 0.0, strict=True)
+        if (self.check_float_option("mismatch", 0.0) or 0.0) >= 1.0:
+            raise ConfigError(f"{self.name}: mismatch={self.opts['mismatch']!r}: expected "
+                              "a number in [0, 1)")
         self.settings = _with_options(self.settings, self.opts)
 
     def train_pairs_cap(self) -> int | None:
@@ -396,12 +401,14 @@ class AssembleRL2D(Baseline):
 
 def _with_options(settings: Settings, opts: dict) -> Settings:
     """``settings`` with the options that override them (``pairs_per_epoch``,
-    ``val_pairs``, ``train_pool``, ``lr_scale``)."""
+    ``val_pairs``, ``train_pool``, ``lr_scale``, ``mismatch``)."""
     over = {k: int(opts[k]) for k in ("pairs_per_epoch", "val_pairs") if opts.get(k)}
     if opts.get("train_pool"):
         over["train_pool"] = opts["train_pool"]
     if opts.get("lr_scale"):
         over["lr_scale"] = float(opts["lr_scale"])
+    if opts.get("mismatch") is not None:
+        over["mismatch"] = float(opts["mismatch"])
     return replace(settings, **over) if over else settings
 
 

@@ -49,6 +49,10 @@ class Settings:
         Batch size of feature extraction at inference.
     lr_scale : float
         Factor on every learning rate of :data:`LEARNING_RATES` (1: the thesis').
+    mismatch : float
+        Share of each training batch's pairs whose drawing is swapped for a drawing of
+        another furniture of the same class, labelled 0 (0: the dataset's pairs only,
+        the thesis). Negatives only a reader of the drawing can score.
     train_pool : str
         ``"budget"``: the budget caps the training pairs (``max_train_pairs``) and the
         epochs draw from those; ``"all"``: the epochs draw from every training pair.
@@ -66,6 +70,7 @@ class Settings:
     eval_batch: int = 64
     train_pool: str = "budget"
     lr_scale: float = 1.0
+    mismatch: float = 0.0
 
     def to_dict(self) -> dict:
         d = asdict(self)

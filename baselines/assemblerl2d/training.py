@@ -100,6 +100,10 @@ class Inputs:
         The point encoder's per-state inputs (:func:`attach_geometry`): neighbour
         indices and point pair features (PPFNet) or sampling and grouping indices
         (PointNet++), integer ones stored as int16/int32. ``None``: computed per batch.
+    view_furniture : (v,) object array, optional
+        The furniture each drawing shows (for :func:`mismatch_batch`).
+    state_furniture : (m,) object array, optional
+        The furniture each cloud is a state of.
     """
 
     view_index: torch.Tensor
@@ -110,6 +114,8 @@ class Inputs:
     points: torch.Tensor
     normals: torch.Tensor
     geometry: dict[str, torch.Tensor] | None = None
+    view_furniture: np.ndarray | None = None
+    state_furniture: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.labels)
@@ -199,8 +205,8 @@ def load_inputs(pairs: PairSet, settings: Settings, *, cache: bool) -> Inputs:
     other baselines read too) or not (a one-off pass over the training split).
     """
     f = pairs.frame
-    state_ids, state_index = np.unique(f["state_id"].to_numpy(str), return_inverse=True)
-    view_ids, view_index = np.unique(f["view_id"].to_numpy(str), return_inverse=True)
+    state_ids, state_index, state_first = _unique(f["state_id"].to_numpy(str))
+    view_ids, view_index, view_first = _unique(f["view_id"].to_numpy(str))
     n = settings.n_points
     pts = np.empty((len(state_ids), n, 3), np.float32)
     nrm = np.empty((len(state_ids), n, 3), np.float32)
@@ -225,7 +231,57 @@ def load_inputs(pairs: PairSet, settings: Settings, *, cache: bool) -> Inputs:
         views=views,
         points=torch.from_numpy(pts),
         normals=torch.from_numpy(nrm),
+        view_furniture=f["furniture_id"].to_numpy(object)[view_first],
+        state_furniture=f["state_furniture_id"].to_numpy(object)[state_first],
     )
+
+
+def _unique(ids: np.ndarray):
+    """Sorted unique ``ids``, each row's index into them, and each one's first row."""
+    uniq, first, inverse = np.unique(ids, return_index=True, return_inverse=True)
+    return uniq, inverse, first
+
+
+class Mismatcher:
+    """Swaps drawings among a training set's pairs: the ``mismatch`` negatives.
+
+    A chosen pair keeps its cloud and takes the drawing of a random training pair of its
+    class (drawn from ``generator``, never the global RNG); it becomes a negative unless
+    that drawing shows the cloud's own furniture, in which case the pair is left as it
+    was. The shuffled-drawing ablation scores exactly such pairs; these teach the model
+    that a complete cloud of another furniture does not conform.
+    """
+
+    def __init__(self, train: Inputs, rate: float, generator: torch.Generator):
+        if train.view_furniture is None or train.state_furniture is None:
+            raise ValueError("mismatch needs the inputs' view_furniture and state_furniture")
+        self.rate, self.gen = rate, generator
+        self.view_furn, self.state_furn = train.view_furniture, train.state_furniture
+        self.cls = train.classes
+        # candidate drawings per class: the views this training set's pairs use
+        self.views = {c: torch.unique(train.view_index[torch.from_numpy(train.classes == c)])
+                      for c in sorted(set(train.classes.tolist()))}
+
+    def __call__(self, idx: torch.Tensor, view_rows: torch.Tensor, state_rows: torch.Tensor,
+                 labels: torch.Tensor):
+        """``(view_rows, labels)`` of a batch with its chosen pairs' drawings swapped.
+
+        Parameters
+        ----------
+        idx : (b,) int64 tensor
+            The batch's pair indices into the training set.
+        view_rows, state_rows : (b,) int64 tensors
+        labels : (b,) float32 tensor
+        """
+        chosen = torch.rand(len(idx), generator=self.gen) < self.rate
+        u = torch.rand(len(idx), generator=self.gen, dtype=torch.float64)
+        view_rows, labels = view_rows.clone(), labels.clone()
+        for i in chosen.nonzero().flatten().tolist():
+            cands = self.views[self.cls[int(idx[i])]]
+            v = cands[min(int(u[i] * len(cands)), len(cands) - 1)]
+            if self.view_furn[int(v)] != self.state_furn[int(state_rows[i])]:
+                view_rows[i], labels[i] = v, 0.0
+        return view_rows, labels
 
 
 # ----------------------------------------------------------------- train and score
@@ -303,6 +359,9 @@ def train_model(
     base_lrs = [g["lr"] for g in opt.param_groups]
     order = torch.Generator().manual_seed(sub_seed(torch_seed, label, "order"))
     aug = torch.Generator().manual_seed(sub_seed(torch_seed, label, "augment"))
+    swap = (Mismatcher(train, settings.mismatch,
+                       torch.Generator().manual_seed(sub_seed(torch_seed, label, "mismatch")))
+            if settings.mismatch > 0 else None)
     n = len(train)
     sampler = RandomSampler(range(n), replacement=False, num_samples=pairs_per_epoch or n,
                             generator=order)
@@ -320,11 +379,12 @@ def train_model(
         loss_sum, right, seen, t_train = 0.0, [], 0, 0.0
         for (idx,) in track(loader, f"{label}: epoch {epoch}/{epochs}", total=len(loader)):
             t0 = time.perf_counter()
-            views = models.augment(train.views[train.view_index[idx]],
-                                   models.affine_params(len(idx), aug))
+            si, vi, y = train.state_index[idx], train.view_index[idx], train.labels[idx]
+            if swap is not None:
+                vi, y = swap(idx, vi, si, y)
+            views = models.augment(train.views[vi], models.affine_params(len(idx), aug))
             images = models.normalize(views).to(device)
-            si = train.state_index[idx]
-            y = train.labels[idx].to(device)
+            y = y.to(device)
             logits = net(images, train.points[si].to(device), train.normals[si].to(device),
                          batch_geometry(train, si, device))
             loss = sigmoid_focal_loss(logits, y, alpha=FOCAL_ALPHA, gamma=FOCAL_GAMMA,

@@ -40,7 +40,8 @@ def test_registered_variants():
         assert (cls.encoder, cls.per_class) == (enc, per_class)
         assert set(cls.options) == {"checkpoint", "resnet_weights", "point_weights",
                                     "pretrained", "pretrain_objective", "epochs",
-                                    "pairs_per_epoch", "val_pairs", "train_pool", "lr_scale"}
+                                    "pairs_per_epoch", "val_pairs", "train_pool", "lr_scale",
+                                    "mismatch"}
     assert torch_seed_of(0) == 8  # the thesis' seed
 
 
@@ -190,8 +191,12 @@ def test_training_options_set_epochs_pairs_and_pool(synthetic_data, monkeypatch)
     fast = get_baseline("assemblerl2d")(budget=cpu, options={"lr_scale": "2.5"})
     assert fast.config()["learning_rates"] == pytest.approx(
         {"resnet18": 2.5e-4, "points": 2.5e-3, "mlp": 2.5e-4})
+    assert m.settings.mismatch == 0.0
+    assert get_baseline("assemblerl2d")(budget=cpu, options={"mismatch": "0.25"}).config()[
+        "settings"]["mismatch"] == 0.25
     for bad in ({"epochs": "0"}, {"pairs_per_epoch": "x"}, {"train_pool": "some"},
-                {"lr_scale": "0"}, {"lr_scale": "nan"}, {"lr_scale": "fast"}):
+                {"lr_scale": "0"}, {"lr_scale": "nan"}, {"lr_scale": "fast"},
+                {"mismatch": "1"}, {"mismatch": "-0.1"}, {"mismatch": "some"}):
         with pytest.raises(ConfigError, match=next(iter(bad))):
             get_baseline("assemblerl2d")(budget=cpu, options=bad)
     # the options reach training: 2 epochs of 40 pairs, curves with a validation AUROC
@@ -283,3 +288,43 @@ def test_inputs_line_up_with_pairs(synthetic_data):
     chair = inputs.classes == "chair"
     sub = inputs.take(chair)
     assert len(sub) == chair.sum() and sub.views is inputs.views
+
+
+def test_mismatch_swaps_drawings_within_the_class(synthetic_data):
+    """A swapped pair keeps its cloud, takes a drawing of another furniture of its class
+    and becomes a negative; the draws come from the given generator alone."""
+    s = SETTINGS["smoke"]
+    inputs = training.load_inputs(get_task("conformity").pairs(synthetic_data, "train"), s,
+                                  cache=False)
+    idx = torch.arange(len(inputs))
+    vi, si, y = inputs.view_index[idx], inputs.state_index[idx], inputs.labels[idx]
+    state = torch.random.get_rng_state()
+    out = [training.Mismatcher(inputs, rate, torch.Generator().manual_seed(3))(idx, vi, si, y)
+           for rate in (0.5, 0.5, 0.0)]
+    assert torch.equal(torch.random.get_rng_state(), state)
+    (v1, y1), (v2, y2), (v0, y0) = out
+    assert torch.equal(v1, v2) and torch.equal(y1, y2)  # same generator, same swaps
+    assert torch.equal(v0, vi) and torch.equal(y0, y)  # rate 0: nothing swapped
+    swapped = (v1 != vi).numpy()
+    # at most about half: a draw of the cloud's own furniture (common with the few
+    # synthetic furniture a class) is left as it was
+    assert 0.1 < swapped.mean() < 0.6
+    assert (y1[torch.from_numpy(swapped)] == 0).all()
+    assert torch.equal(y1[torch.from_numpy(~swapped)], y[torch.from_numpy(~swapped)])
+    vf, sf = inputs.view_furniture, inputs.state_furniture
+    classes_of_view = {int(v): c for v, c in zip(inputs.view_index.tolist(), inputs.classes,
+                                                 strict=True)}
+    for i in np.flatnonzero(swapped):
+        assert classes_of_view[int(v1[i])] == inputs.classes[i]  # same class
+        assert vf[int(v1[i])] != sf[int(si[i])]  # another furniture's drawing
+
+
+def test_mismatch_reaches_training(synthetic_data):
+    """Swapped negatives change what trains (the loss), and the same seed repeats it."""
+    train = get_task("conformity").pairs(synthetic_data, "train")
+    losses = []
+    for rate in ("0.5", "0.5", None):
+        m = _model("assemblerl2d-all", **({"mismatch": rate} if rate else {}))
+        m.fit(train)
+        losses.append(m.training_report()["curves"]["all"]["train_loss"])
+    assert losses[0] == losses[1] and losses[0] != losses[2]
