@@ -38,6 +38,41 @@ def _add_assets(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _add_version(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--version",
+        default=None,
+        metavar="N",
+        help="for a generated (procedural) id: the dataset version whose furniture it names "
+        "(its seed; default: the newest version)",
+    )
+
+
+def _version(args):
+    """The config of ``args.version`` (default: the newest version)."""
+    from builder import versions
+
+    return versions.newest() if args.version is None else versions.resolve(args.version)
+
+
+def _load(furniture_id: str, args):
+    """The furniture ``furniture_id`` as the dataset version ``args.version`` has it.
+
+    A procedural id names one furniture per version seed (``table_proc_0008`` of seed 0
+    is in no build), so it is generated with the chosen version's seed and refused if
+    that version does not hold it.
+    """
+    from builder import procedural
+
+    if procedural.parse_id(furniture_id) is None:
+        return load_furniture(furniture_id, args.assets)
+    cfg = _version(args)
+    if furniture_id not in {spec.id for spec in cfg.furniture}:
+        raise ConfigError(f"{furniture_id}: not a furniture of version {cfg.version} "
+                          "(choose the version with --version)")
+    return load_furniture(furniture_id, args.assets, seed=cfg.seed)
+
+
 # ----------------------------------------------------------------------- commands
 def _cmd_assets(args) -> int:
     # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
@@ -57,7 +92,7 @@ def _cmd_inspect(args) -> int:
     # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from builder import describe
 
-    f = load_furniture(args.furniture, args.assets)
+    f = _load(args.furniture, args)
     report = describe.report(f)
     if args.json:
         print(json.dumps(report, sort_keys=True))
@@ -104,15 +139,16 @@ def _cmd_procedural(args) -> int:
 
 
 # ------------------------------------------------------- views: render, sheet, bench
-def _find_state(furniture, state_id: str):
-    """The enumerated state of a furniture with id ``state_id``."""
-    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
-    from builder import versions
-
+def _find_state(furniture, state_id: str, args):
+    """The enumerated state of a furniture with id ``state_id``, as the version
+    ``args.version`` (default: the newest) enumerates it."""
     # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from builder.states import enumerate_states
 
-    states = enumerate_states(furniture, versions.resolve(1).enumeration).states
+    cfg = _version(args)
+    spec = next((sp for sp in cfg.furniture if sp.id == furniture.id), None)
+    enumeration = cfg.enumeration if spec is None else cfg.enumeration_for(spec)
+    states = enumerate_states(furniture, enumeration).states
     for s in states:
         if s.id == state_id:
             return s
@@ -125,8 +161,8 @@ def _cmd_render(args) -> int:
 
     render.check_size(args.size)
     cliargs.writable_file(args.out)
-    f = load_furniture(args.furniture, args.assets)
-    poses = _find_state(f, args.state).pose_map() if args.state else None
+    f = _load(args.furniture, args)
+    poses = _find_state(f, args.state, args).pose_map() if args.state else None
     img = render.render_furniture(f, args.azimuth, poses, size=args.size)
     render.write_png(args.out, img)
     print(args.out)
@@ -154,7 +190,7 @@ def _cmd_sheet(args) -> int:
     if not args.furniture:
 
         raise ConfigError("sheet needs a FURNITURE_ID or --class CLASS")
-    f = load_furniture(args.furniture, args.assets)
+    f = _load(args.furniture, args)
     sheet = sheets.furniture_sheet(f, args.azimuths, size=args.size)
     render.write_png(args.out, np.ascontiguousarray(sheet))
     print(args.out)
@@ -306,6 +342,7 @@ def _add_view_commands(sub) -> None:
     p.add_argument("--size", type=cliargs.IMAGE_PX, default=256, metavar="PX", help="16 to 8192")
     p.add_argument("--out", required=True, metavar="FILE.png")
     _add_assets(p)
+    _add_version(p)
     p.set_defaults(func=_cmd_render)
 
     p = sub.add_parser("sheet", help="contact sheet: several azimuths, complete vs negatives")
@@ -329,6 +366,7 @@ def _add_view_commands(sub) -> None:
         help="the first one is also used for the states row",
     )
     _add_assets(p)
+    _add_version(p)
     p.set_defaults(func=_cmd_sheet)
 
     p = sub.add_parser("bench", help="render throughput of the version-1 furniture on one core")
@@ -450,8 +488,8 @@ def _cmd_export_usd(args) -> int:
     from builder import usd
 
     fid = args.state.rsplit("-", 2)[0]
-    f = load_furniture(fid, args.assets)
-    state = _find_state(f, args.state)
+    f = _load(fid, args)
+    state = _find_state(f, args.state, args)
     cliargs.writable_file(args.out)
     usd.export_state(f, state, args.out)
     print(f"wrote {args.out}")
@@ -535,6 +573,7 @@ def _add_dataset_commands(sub) -> None:
     p.add_argument("state", metavar="STATE_ID")
     p.add_argument("--out", required=True, metavar="FILE")
     _add_assets(p)
+    _add_version(p)
     p.set_defaults(func=_cmd_export_usd)
 
 
@@ -561,6 +600,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("furniture", metavar="FURNITURE_ID")
     p.add_argument("--json", action="store_true", help="one JSON object")
     _add_assets(p)
+    _add_version(p)
     p.set_defaults(func=_cmd_inspect)
 
     p = sub.add_parser("procedural", help="list procedural furniture; contact sheets per class")

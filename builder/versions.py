@@ -455,6 +455,11 @@ def _key(v: str) -> tuple[int, ...]:
     return tuple(int(x) for x in v.split("."))
 
 
+def newest() -> VersionConfig:
+    """The config of the newest version (by number; superseded ones never are)."""
+    return VERSIONS[max(VERSIONS, key=_key)]
+
+
 def resolve(version: str | int, profile: str | None = None) -> VersionConfig:
     """The frozen config for ``version`` (``"1"`` or ``"1.0"`` picks the newest match).
 

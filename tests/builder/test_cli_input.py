@@ -107,3 +107,28 @@ def test_render_png_has_normal_permissions(tmp_path, capsys):
         os.umask(old)
     assert stat.S_IMODE(out.stat().st_mode) == 0o644
     assert stat.S_IMODE(sheet.stat().st_mode) == 0o644
+
+
+
+def test_procedural_ids_name_the_version_s_furniture(smoke2_dataset, tmp_path, capsys):
+    """A procedural id is generated with the chosen version's seed (default: the newest):
+    its drawing is the build's, byte for byte, and its complete state exports; another
+    version's seed names other furniture and is refused."""
+    import cv2
+
+    from builder.reader import DatasetReader
+
+    r = DatasetReader(smoke2_dataset)
+    view = r.table("views").query("furniture_id == 'table_proc_0008'").iloc[-1]
+    png = tmp_path / "view.png"
+    for extra in ([], ["--version", "2"]):
+        assert main(["render", "table_proc_0008", "--azimuth", str(view["azimuth"]),
+                     "--out", str(png), *extra]) == 0
+        assert (cv2.imread(str(png), 0) == cv2.imread(str(smoke2_dataset / view["path"]), 0)).all()
+    states = r.states.query("furniture_id == 'table_proc_0008' and kind == 'complete'")
+    out = tmp_path / "state.usda"
+    assert main(["export-usd", states["state_id"].iloc[0], "--out", str(out)]) == 0
+    assert out.is_file()
+    _refused(["render", "table_proc_0008", "--azimuth", "0", "--version", "1", "--out",
+              str(tmp_path / "x.png")], capsys, "table_proc_0008", "version 1.")
+    _refused(["inspect", "table_proc_0999"], capsys, "table_proc_0999", "--version")
