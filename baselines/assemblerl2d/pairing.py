@@ -47,6 +47,14 @@ INIT_TEMPERATURE = 0.07
 MAX_LOGIT_SCALE = math.log(100.0)
 
 
+def recipe() -> dict:
+    """This stage's constants, for the cache key of its checkpoints (its work, epochs and
+    pairs, is in the file name)."""
+    return {"views_per_furniture": VIEWS_PER_FURNITURE, "subsets": SUBSETS,
+            "batch": BATCH, "lr": LR, "init_temperature": INIT_TEMPERATURE,
+            "max_logit_scale": MAX_LOGIT_SCALE}
+
+
 def pairing_examples(data, split: str, views_per_furniture: int = VIEWS_PER_FURNITURE):
     """The furniture of ``split`` with a complete state, and a fixed sample of their views.
 

@@ -31,6 +31,9 @@ them by default.
 
 from __future__ import annotations
 
+import hashlib
+import inspect
+import json
 import os
 import sys
 import time
@@ -333,13 +336,28 @@ def cache_dir() -> Path:
     return Path(env) if env else Path.home() / ".cache" / "assembly2d" / "pretrained"
 
 
+def _defaults(fn) -> dict:
+    """The keyword defaults of a stage's function (its batch, rate, sample sizes)."""
+    return {k: p.default for k, p in inspect.signature(fn).parameters.items()
+            if p.default is not inspect.Parameter.empty}
+
+
+def recipe_tag(**recipe) -> str:
+    """``r`` and 8 hex digits of a stage's recipe: the cache key's part that changes when a
+    constant of the stage does (its work, bins, batch, rate...), so a checkpoint made
+    with other constants is never reused."""
+    text = json.dumps(recipe, sort_keys=True, default=str)
+    return "r" + hashlib.sha256(text.encode()).hexdigest()[:8]
+
+
 def ensure_pretrained(data, settings, budget_name: str, encoder: str, encoder_kwargs: dict,
                       *, threads: int, seed: int = 8, root: Path | None = None,
                       objective: str = "labels") -> dict:
     """Paths of the own-data checkpoints of ``data``, pretrained now if not cached.
 
-    Keyed by the dataset fingerprint, the encoder, its configuration and the inputs'
-    sizes, so a cached file is only reused for the same data and shapes. ``root``:
+    Keyed by the dataset fingerprint, the encoder, its configuration, the inputs' sizes
+    and each stage's recipe (:func:`recipe_tag`), so a cached file is only reused for the
+    same data, shapes and constants. ``root``:
     instead of :func:`cache_dir`. ``objective``: ``labels``, or ``pairing`` (the label
     checkpoints, then :func:`baselines.assemblerl2d.pairing.pretrain_pairing` from them).
 
@@ -357,8 +375,11 @@ def ensure_pretrained(data, settings, budget_name: str, encoder: str, encoder_kw
     kw = "-".join(f"{k}{v}" for k, v in sorted(encoder_kwargs.items())).replace(
         " ", "").replace("(", "").replace(")", "").replace(",", "_")
     folder = Path(root or cache_dir()) / data.fingerprint[:16]
-    draw = folder / f"resnet18-s{settings.image_size}-e{epochs}-seed{seed}.pt"
-    pts = folder / f"{encoder}-{kw}-n{settings.n_points}-e{epochs}-seed{seed}.pt"
+    tag = recipe_tag(work=[epochs, n_views, n_clouds], azimuth_bins=AZIMUTH_BINS,
+                     count_bins=COUNT_BINS, drawings=_defaults(pretrain_drawings),
+                     points=_defaults(pretrain_points))
+    draw = folder / f"resnet18-s{settings.image_size}-e{epochs}-seed{seed}-{tag}.pt"
+    pts = folder / f"{encoder}-{kw}-n{settings.n_points}-e{epochs}-seed{seed}-{tag}.pt"
     t0, cached = time.perf_counter(), {"resnet_weights": draw.is_file(),
                                        "point_weights": pts.is_file()}
     if not draw.is_file():
@@ -372,7 +393,8 @@ def ensure_pretrained(data, settings, budget_name: str, encoder: str, encoder_kw
         from baselines.assemblerl2d import pairing
 
         p_epochs, p_pairs = pairing.WORK.get(budget_name, pairing.WORK["cpu"])
-        tag = f"-pairing-e{p_epochs}-n{p_pairs}"
+        p_tag = recipe_tag(constants=pairing.recipe(), run=_defaults(pairing.pretrain_pairing))
+        tag = f"-pairing-e{p_epochs}-n{p_pairs}-{p_tag}"
         p_draw, p_pts = (x.with_name(x.stem + tag + ".pt") for x in (draw, pts))
         for key, path in (("resnet_weights", p_draw), ("point_weights", p_pts)):
             cached[key] = cached[key] and path.is_file()

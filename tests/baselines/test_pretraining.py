@@ -153,3 +153,27 @@ def test_model_card_says_which_pretraining():
     assert "`labels`" in _pretraining_line({**own, "objective": "labels"})
     assert "given" in _pretraining_line({"source": "given"})
     assert _pretraining_line(None) == _pretraining_line({"source": "none"}) == "none"
+
+
+def test_cache_key_follows_each_stage_s_constants(synthetic_data, tmp_path, monkeypatch):
+    """A checkpoint made with other stage constants is never reused: the constants are
+    part of the file name."""
+    from baselines.assemblerl2d import SETTINGS, pairing, pretraining
+
+    s = SETTINGS["smoke"]
+    args = (synthetic_data, s, "smoke", "ppfnet", {"k": s.knn})
+    both = ("resnet_weights", "point_weights")
+    a = pretraining.ensure_pretrained(*args, threads=1, root=tmp_path, objective="pairing")
+    again = pretraining.ensure_pretrained(*args, threads=1, root=tmp_path, objective="pairing")
+    assert again["cached"] == dict.fromkeys(both, True)
+    assert [again[k] for k in both] == [a[k] for k in both]
+    monkeypatch.setattr(pairing, "INIT_TEMPERATURE", 0.1)  # the second stage's constant
+    b = pretraining.ensure_pretrained(*args, threads=1, root=tmp_path, objective="pairing")
+    assert b["cached"] == dict.fromkeys(both, False)
+    assert all(b[k] != a[k] for k in both)
+    labels = pretraining.ensure_pretrained(*args, threads=1, root=tmp_path)
+    assert labels["cached"] == dict.fromkeys(both, True)  # the first stage's are kept
+    monkeypatch.setattr(pretraining, "AZIMUTH_BINS", 8)  # the first stage's constant
+    c = pretraining.ensure_pretrained(*args, threads=1, root=tmp_path)
+    assert c["cached"] == dict.fromkeys(both, False)
+    assert all(c[k] != labels[k] for k in both)
