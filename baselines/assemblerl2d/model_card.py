@@ -173,6 +173,9 @@ def write_model_card(path: str | Path, model: AssembleRL2D, record: dict,
         "n_points": str(s.n_points),
         "pairs_per_epoch": "all" if s.pairs_per_epoch is None else str(s.pairs_per_epoch),
         "batch_size": str(s.batch_size),
+        "mismatch": (f"{s.mismatch:g} of each batch's pairs take a drawing of another "
+                     "furniture of the class, labelled 0 (option `mismatch`)" if s.mismatch
+                     else "none (the dataset's pairs only, as the thesis)"),
         "val_pairs": "all" if s.val_pairs is None else str(s.val_pairs),
         "lr_resnet": f"{rates['resnet18']:g}",
         "lr_points": f"{rates['points']:g}",

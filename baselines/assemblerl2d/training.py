@@ -101,7 +101,7 @@ class Inputs:
         indices and point pair features (PPFNet) or sampling and grouping indices
         (PointNet++), integer ones stored as int16/int32. ``None``: computed per batch.
     view_furniture : (v,) object array, optional
-        The furniture each drawing shows (for :func:`mismatch_batch`).
+        The furniture each drawing shows (for :class:`Mismatcher`).
     state_furniture : (m,) object array, optional
         The furniture each cloud is a state of.
     """

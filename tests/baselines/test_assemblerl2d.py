@@ -115,6 +115,7 @@ def test_result_artifacts(trained):
     card = (out / "models" / stem / "README.md").read_text()
     assert card.startswith("---\nlicense: mit") and "${" not in card
     assert "| chair |" in card and "pairs/s" in card and "> 95%" in card
+    assert "| mismatched drawings | none (the dataset's pairs only" in card
     assert (out / "models" / stem / "model.pt").is_file()
     # the Hub reads the model-index: task, dataset name/version, this run's metric values
     hub = pytest.importorskip("huggingface_hub")
