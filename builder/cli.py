@@ -608,7 +608,12 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument(
         "-n", type=cliargs.int_range(1, 10_000), default=24, help="furniture per class (default 24)"
     )
-    p.add_argument("--seed", type=cliargs.SEED, default=0, help="generator seed (default 0)")
+    p.add_argument(
+        "--seed",
+        type=cliargs.SEED,
+        default=0,
+        help="generator seed (default 0); a version's furniture are its seed's: 2 for version 2",
+    )
     p.add_argument("--sheet", metavar="DIR", help="write DIR/<class>.png contact sheets")
     p.add_argument("--json", action="store_true", help="one JSON list")
     p.set_defaults(func=_cmd_procedural)
