@@ -25,9 +25,10 @@ def test_cli_procedural_sheet_writes_one_png_per_class(tmp_path, capsys):
 def test_furniture_sheet_rows_of_azimuths_then_states(tmp_path):
     import cv2
 
-    from builder import cli, procedural
+    from builder import cli, procedural, versions
 
-    f = procedural.load("bench_proc_0001")
+    # the CLI names the newest version's furniture (its seed)
+    f = procedural.load("bench_proc_0001", seed=versions.newest().seed)
     picked = sheets.sheet_states(f)
     assert picked[0].kind == "complete" and 1 < len(picked) <= 4
     assert [s.id for s in sheets.sheet_states(f)] == [s.id for s in picked]  # deterministic
