@@ -50,9 +50,15 @@ def _add_version(p: argparse.ArgumentParser) -> None:
 
 def _version(args):
     """The config of ``args.version`` (default: the newest version)."""
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from builder import versions
 
     return versions.newest() if args.version is None else versions.resolve(args.version)
+
+
+def _spec(cfg, furniture_id: str):
+    """The version's spec of ``furniture_id``, or ``None`` if it does not hold it."""
+    return next((sp for sp in cfg.furniture if sp.id == furniture_id), None)
 
 
 def _load(furniture_id: str, args):
@@ -62,12 +68,13 @@ def _load(furniture_id: str, args):
     is in no build), so it is generated with the chosen version's seed and refused if
     that version does not hold it.
     """
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
     from builder import procedural
 
     if procedural.parse_id(furniture_id) is None:
         return load_furniture(furniture_id, args.assets)
     cfg = _version(args)
-    if furniture_id not in {spec.id for spec in cfg.furniture}:
+    if _spec(cfg, furniture_id) is None:
         raise ConfigError(f"{furniture_id}: not a furniture of version {cfg.version} "
                           "(choose the version with --version)")
     return load_furniture(furniture_id, args.assets, seed=cfg.seed)
@@ -146,7 +153,7 @@ def _find_state(furniture, state_id: str, args):
     from builder.states import enumerate_states
 
     cfg = _version(args)
-    spec = next((sp for sp in cfg.furniture if sp.id == furniture.id), None)
+    spec = _spec(cfg, furniture.id)
     enumeration = cfg.enumeration if spec is None else cfg.enumeration_for(spec)
     states = enumerate_states(furniture, enumeration).states
     for s in states:
