@@ -37,6 +37,8 @@ AFFINE_SHEAR = 10.0
 FEATURE_DIM = 512
 HIDDEN = 128
 POINT_ENCODERS = {"ppfnet": PPFNet, "pointnet2": PointNet2}
+#: How the head sees the two features: ``"sum"`` (the thesis) or ``"compare"``.
+FUSIONS = ("sum", "compare")
 
 
 # ------------------------------------------------------------------------- images
@@ -237,7 +239,7 @@ def load_point_weights(encoder: nn.Module, path: str | Path) -> dict:
 
 # -------------------------------------------------------------------------- model
 class ConformityNet(nn.Module):
-    """(drawing, cloud) -> one logit: ResNet18 + point encoder, summed, 3-layer MLP.
+    """(drawing, cloud) -> one logit: ResNet18 + point encoder, fused, 3-layer MLP.
 
     Parameters
     ----------
@@ -245,14 +247,26 @@ class ConformityNet(nn.Module):
         A point encoder with 512-d output.
     resnet_weights : path, optional
         Local torchvision ResNet18 state dict (default: random initialization).
+    fusion : {"sum", "compare"}
+        ``"sum"``: the head sees ``d + c`` (the thesis). ``"compare"``: it sees
+        ``[d + c, sqrt(512) * (d / |d|) * (c / |c|)]`` (1024-d). A sum leaves the head to
+        find agreement between the two vectors; the product's entries add up to their
+        cosine, which is what the pairing pretraining (``pairing.py``) aligns, and they
+        say which features agree (the matching features of Mou et al. 2016, "Natural
+        Language Inference by Tree-Based Convolution and Heuristic Matching").
     """
 
-    def __init__(self, points: nn.Module, resnet_weights: str | Path | None = None):
+    def __init__(self, points: nn.Module, resnet_weights: str | Path | None = None,
+                 fusion: str = "sum"):
         super().__init__()
+        if fusion not in FUSIONS:
+            raise ConfigError(f"fusion={fusion!r}: expected one of {', '.join(FUSIONS)}")
+        self.fusion = fusion
         self.image = resnet18(resnet_weights)
         self.points = points
+        width = FEATURE_DIM * (2 if fusion == "compare" else 1)
         self.head = nn.Sequential(
-            nn.Linear(FEATURE_DIM, HIDDEN), nn.ReLU(),
+            nn.Linear(width, HIDDEN), nn.ReLU(),
             nn.Linear(HIDDEN, HIDDEN), nn.ReLU(),
             nn.Linear(HIDDEN, 1),
         )
@@ -267,7 +281,14 @@ class ConformityNet(nn.Module):
 
     def classify(self, image_features: torch.Tensor, point_features: torch.Tensor):
         """Logits ``(b,)`` from features ``(b, 512)`` each (features cached at inference)."""
-        return self.head(image_features + point_features).squeeze(-1)
+        fused = image_features + point_features
+        if self.fusion == "compare":
+            # unit length first: the product's scale is then the cosine's, not the
+            # features' (ReLU-pooled ResNet features grow with training)
+            agree = (nn.functional.normalize(image_features, dim=-1)
+                     * nn.functional.normalize(point_features, dim=-1))
+            fused = torch.cat([fused, math.sqrt(FEATURE_DIM) * agree], dim=-1)
+        return self.head(fused).squeeze(-1)
 
     def param_groups(self, lr_image: float, lr_points: float, lr_head: float) -> list[dict]:
         """AdamW parameter groups with the thesis' per-module learning rates."""

@@ -73,6 +73,8 @@ class AssembleRL2D(Baseline):
         "lr_scale": "factor on every learning rate (default 1: the thesis' 1e-4 / 1e-3 / 1e-4)",
         "mismatch": "share in [0, 1) of each training batch's pairs whose drawing is swapped "
                     "for one of another furniture of the class, labelled 0 (default 0)",
+        "fusion": "how the head sees the two features: 'sum' (default: the thesis) or "
+                  "'compare' (the sum and the product of the unit-length features)",
     }
 
     def __init__(self, *, seed=0, budget=None, device="cpu", options=None):
@@ -97,6 +99,7 @@ class AssembleRL2D(Baseline):
                 "drop --resnet-weights/--point-weights")
         self.check_int_options("epochs", "pairs_per_epoch", "val_pairs")
         self.check_choice_option("train_pool", ("budget", "all"))
+        self.check_choice_option("fusion", ("sum", "compare"))
         self.check_float_option("lr_scale", 0.0, strict=True)
         if (self.check_float_option("mismatch", 0.0) or 0.0) >= 1.0:
             raise ConfigError(f"{self.name}: mismatch={self.opts['mismatch']!r}: expected "
@@ -118,7 +121,7 @@ class AssembleRL2D(Baseline):
         from baselines.assemblerl2d import training
 
         net = training.new_net(self.encoder, self.encoder_kwargs(settings), self.torch_seed,
-                               self.opts.get("resnet_weights"))
+                               self.opts.get("resnet_weights"), settings.fusion)
         if self.opts.get("point_weights"):
             self.point_meta = models.load_point_weights(net.points, self.opts["point_weights"])
         return net.to(self.device)
@@ -298,7 +301,9 @@ class AssembleRL2D(Baseline):
         return {
             "model": "ResNet18 (torchvision, pooled 512-d) + "
                      f"{'PPFNet' if self.encoder == 'ppfnet' else 'PointNet++'} (512-d), "
-                     f"summed, MLP 512-{models.HIDDEN}-{models.HIDDEN}-1",
+                     + ("summed, MLP 512" if s.fusion == "sum" else
+                        "sum and product of the unit features, MLP 1024")
+                     + f"-{models.HIDDEN}-{models.HIDDEN}-1",
             "point_encoder": {"kind": enc.kind, **self.encoder_kwargs(s),
                               "out_dim": models.FEATURE_DIM},
             "per_class": self.per_class,
@@ -379,7 +384,7 @@ class AssembleRL2D(Baseline):
         self.settings = Settings(**st)  # the trained model's inputs (image size, points)
         for key, state in blob["models"].items():
             net = training.new_net(self.encoder, self.encoder_kwargs(self.settings),
-                                   self.torch_seed)
+                                   self.torch_seed, fusion=self.settings.fusion)
             try:
                 net.load_state_dict(state)
             except RuntimeError as exc:
@@ -401,10 +406,11 @@ class AssembleRL2D(Baseline):
 
 def _with_options(settings: Settings, opts: dict) -> Settings:
     """``settings`` with the options that override them (``pairs_per_epoch``,
-    ``val_pairs``, ``train_pool``, ``lr_scale``, ``mismatch``)."""
+    ``val_pairs``, ``train_pool``, ``lr_scale``, ``mismatch``, ``fusion``)."""
     over = {k: int(opts[k]) for k in ("pairs_per_epoch", "val_pairs") if opts.get(k)}
-    if opts.get("train_pool"):
-        over["train_pool"] = opts["train_pool"]
+    for k in ("train_pool", "fusion"):
+        if opts.get(k):
+            over[k] = opts[k]
     if opts.get("lr_scale"):
         over["lr_scale"] = float(opts["lr_scale"])
     if opts.get("mismatch") is not None:

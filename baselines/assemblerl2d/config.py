@@ -53,6 +53,9 @@ class Settings:
         Share of each training batch's pairs whose drawing is swapped for a drawing of
         another furniture of the same class, labelled 0 (0: the dataset's pairs only,
         the thesis). Negatives only a reader of the drawing can score.
+    fusion : str
+        How the head sees the two features (:data:`baselines.models.FUSIONS`): ``"sum"``
+        (the thesis) or ``"compare"`` (the sum and the product of the unit features).
     train_pool : str
         ``"budget"``: the budget caps the training pairs (``max_train_pairs``) and the
         epochs draw from those; ``"all"``: the epochs draw from every training pair.
@@ -71,6 +74,7 @@ class Settings:
     train_pool: str = "budget"
     lr_scale: float = 1.0
     mismatch: float = 0.0
+    fusion: str = "sum"
 
     def to_dict(self) -> dict:
         d = asdict(self)

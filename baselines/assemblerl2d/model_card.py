@@ -176,6 +176,9 @@ def write_model_card(path: str | Path, model: AssembleRL2D, record: dict,
         "mismatch": (f"{s.mismatch:g} of each batch's pairs take a drawing of another "
                      "furniture of the class, labelled 0 (option `mismatch`)" if s.mismatch
                      else "none (the dataset's pairs only, as the thesis)"),
+        "fusion": ("the two features summed (the thesis)" if s.fusion == "sum" else
+                   "the head fed the two features' sum and the product of their unit "
+                   "vectors (option `fusion=compare`; the thesis sums)"),
         "val_pairs": "all" if s.val_pairs is None else str(s.val_pairs),
         "lr_resnet": f"{rates['resnet18']:g}",
         "lr_points": f"{rates['points']:g}",

@@ -441,12 +441,12 @@ def save_blob(blob: dict, path: str | Path) -> Path:
 
 
 def new_net(encoder: str, encoder_kwargs: dict, torch_seed: int,
-            resnet_weights: str | None = None) -> models.ConformityNet:
+            resnet_weights: str | None = None, fusion: str = "sum") -> models.ConformityNet:
     """A freshly initialized network: same seed, same weights; global RNG untouched."""
     with torch.random.fork_rng(devices=[]):
         torch.default_generator.manual_seed(torch_seed)
         enc = models.point_encoder(encoder, **encoder_kwargs)
-        return models.ConformityNet(enc, resnet_weights)
+        return models.ConformityNet(enc, resnet_weights, fusion)
 
 
 def sigmoid(logits: torch.Tensor) -> np.ndarray:

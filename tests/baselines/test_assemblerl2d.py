@@ -41,7 +41,7 @@ def test_registered_variants():
         assert set(cls.options) == {"checkpoint", "resnet_weights", "point_weights",
                                     "pretrained", "pretrain_objective", "epochs",
                                     "pairs_per_epoch", "val_pairs", "train_pool", "lr_scale",
-                                    "mismatch"}
+                                    "mismatch", "fusion"}
     assert torch_seed_of(0) == 8  # the thesis' seed
 
 
@@ -116,6 +116,7 @@ def test_result_artifacts(trained):
     assert card.startswith("---\nlicense: mit") and "${" not in card
     assert "| chair |" in card and "pairs/s" in card and "> 95%" in card
     assert "| mismatched drawings | none (the dataset's pairs only" in card
+    assert "the two features summed (the thesis), a 3-layer" in card
     assert (out / "models" / stem / "model.pt").is_file()
     # the Hub reads the model-index: task, dataset name/version, this run's metric values
     hub = pytest.importorskip("huggingface_hub")
@@ -197,7 +198,8 @@ def test_training_options_set_epochs_pairs_and_pool(synthetic_data, monkeypatch)
         "settings"]["mismatch"] == 0.25
     for bad in ({"epochs": "0"}, {"pairs_per_epoch": "x"}, {"train_pool": "some"},
                 {"lr_scale": "0"}, {"lr_scale": "nan"}, {"lr_scale": "fast"},
-                {"mismatch": "1"}, {"mismatch": "-0.1"}, {"mismatch": "some"}):
+                {"mismatch": "1"}, {"mismatch": "-0.1"}, {"mismatch": "some"},
+                {"fusion": "product"}):
         with pytest.raises(ConfigError, match=next(iter(bad))):
             get_baseline("assemblerl2d")(budget=cpu, options=bad)
     # the options reach training: 2 epochs of 40 pairs, curves with a validation AUROC
@@ -329,3 +331,37 @@ def test_mismatch_reaches_training(synthetic_data):
         m.fit(train)
         losses.append(m.training_report()["curves"]["all"]["train_loss"])
     assert losses[0] == losses[1] and losses[0] != losses[2]
+
+
+def test_compare_fusion_sees_agreement_not_only_the_sum():
+    """The thesis' head sees d + c only; ``compare`` also sees whether d and c agree."""
+    from baselines import models
+
+    g = torch.Generator().manual_seed(0)
+    # whole numbers, so that the sums below are exact
+    d, c = (torch.randint(1, 9, (2, 4, models.FEATURE_DIM), generator=g).float())
+    d2, c2 = d + c - 1, torch.ones_like(c)  # the same sums, split otherwise
+    for fusion, same in (("sum", True), ("compare", False)):
+        net = training.new_net("ppfnet", {"k": 8}, 8, fusion=fusion).eval()
+        with torch.no_grad():
+            a, b = net.classify(d, c), net.classify(d2, c2)
+        assert torch.equal(a, b) is same, fusion
+    assert net.head[0].in_features == 2 * models.FEATURE_DIM
+    with pytest.raises(ConfigError, match="fusion='product'"):
+        models.ConformityNet(net.points, fusion="product")
+
+
+def test_compare_fusion_trains_saves_and_reloads(synthetic_data, tmp_path):
+    """``fusion=compare`` reaches the net, the record and the card; a checkpoint rebuilds it."""
+    task = get_task("conformity")
+    m = _model("assemblerl2d-all", fusion="compare")
+    m.fit(task.pairs(synthetic_data, "train"))
+    assert m.nets["all"].fusion == "compare"
+    assert m.config()["settings"]["fusion"] == "compare"
+    assert "product of the unit features, MLP 1024-128-128-1" in m.config()["model"]
+    test = task.pairs(synthetic_data, "test")
+    ckpt = m.save_checkpoint(tmp_path / "model.pt")
+    loaded = _model("assemblerl2d-all")  # the default (sum) is replaced by the checkpoint's
+    loaded.load(ckpt)
+    assert loaded.settings.fusion == "compare"
+    np.testing.assert_array_equal(loaded.predict(test), m.predict(test))
