@@ -88,10 +88,10 @@ class Options:
             if v is not None and (not str(v).isdigit() or int(v) < 1):
                 raise ConfigError(f"{self.name}: {name}={v!r}: expected an integer >= 1")
 
-    def check_float_option(self, name: str, low: float = 0.0, *,
-                           strict: bool = False) -> float | None:
-        """Option ``name`` as a finite float ``>= low`` (``> low`` if ``strict``), or
-        ``None`` when not given; refuses any other value."""
+    def check_float_option(self, name: str, low: float = 0.0, *, strict: bool = False,
+                           below: float = float("inf")) -> float | None:
+        """Option ``name`` as a finite float ``>= low`` (``> low`` if ``strict``) and
+        ``< below``, or ``None`` when not given; refuses any other value."""
         v = self.opts.get(name)
         if v is None:
             return None
@@ -99,9 +99,10 @@ class Options:
             x = float(v)
         except ValueError:
             x = float("nan")
-        if not ((x > low if strict else x >= low) and x < float("inf")):
+        if not ((x > low if strict else x >= low) and x < below and x < float("inf")):
+            bound = "" if below == float("inf") else f" and < {below:g}"
             raise ConfigError(f"{self.name}: {name}={v!r}: expected a number "
-                              f"{'>' if strict else '>='} {low:g}")
+                              f"{'>' if strict else '>='} {low:g}{bound}")
         return x
 
     def check_choice_option(self, name: str, choices: tuple[str, ...]) -> None:

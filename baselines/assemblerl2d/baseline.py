@@ -101,9 +101,7 @@ class AssembleRL2D(Baseline):
         self.check_choice_option("train_pool", ("budget", "all"))
         self.check_choice_option("fusion", ("sum", "compare"))
         self.check_float_option("lr_scale", 0.0, strict=True)
-        if (self.check_float_option("mismatch", 0.0) or 0.0) >= 1.0:
-            raise ConfigError(f"{self.name}: mismatch={self.opts['mismatch']!r}: expected "
-                              "a number in [0, 1)")
+        self.check_float_option("mismatch", 0.0, below=1.0)
         self.settings = _with_options(self.settings, self.opts)
 
     def train_pairs_cap(self) -> int | None:

@@ -107,6 +107,9 @@ def test_float_option_and_epochs_come_from_options_or_the_budget():
     assert _Opts(options={"rate": "0"}).check_float_option("rate") == 0.0
     with pytest.raises(Assembly2DError, match=r"opts: rate='0': expected a number > 0"):
         _Opts(options={"rate": "0"}).check_float_option("rate", strict=True)
+    assert _Opts(options={"rate": "0.99"}).check_float_option("rate", below=1.0) == 0.99
+    with pytest.raises(Assembly2DError, match=r"opts: rate='1': expected a number >= 0 and < 1"):
+        _Opts(options={"rate": "1"}).check_float_option("rate", below=1.0)
     cpu = get_budget("cpu")
     assert _Opts(budget=cpu).epochs == cpu.epochs
     assert _Opts(budget=cpu, options={"epochs": "7"}).epochs == 7 != cpu.epochs
