@@ -30,12 +30,14 @@ from pathlib import Path
 
 import numpy as np
 
+from baselines.assemblerl2d.pretraining import POINT_FORMAT
 from builder.errors import Assembly2DError, ConfigError, DatasetError
 from builder.geometry import rng_for, stable_seed
 
 log = logging.getLogger(__name__)
 
-FORMAT = "assembly2d.point-encoder"
+#: One point-encoder checkpoint format, whichever data pretrained it.
+FORMAT = POINT_FORMAT
 SPLITS = ("train", "test")
 
 

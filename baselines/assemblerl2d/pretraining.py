@@ -46,7 +46,7 @@ from builder.geometry import rng_for, stable_seed
 from builder.store import atomic_write_text
 
 DRAWING_FORMAT = "assembly2d.drawing-encoder"
-POINT_FORMAT = "assembly2d.point-encoder"  # the same as baselines.pretrain.FORMAT
+POINT_FORMAT = "assembly2d.point-encoder"  # baselines.pretrain (ModelNet40) writes it too
 AZIMUTH_BINS = 12
 COUNT_BINS = 4
 #: What each pretraining objective trains (``ensure_pretrained``'s ``objective``).
