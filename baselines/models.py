@@ -26,6 +26,7 @@ from torch import nn
 from torchvision.transforms import InterpolationMode
 from torchvision.transforms.v2 import functional as TF
 
+from baselines.assemblerl2d.config import FUSIONS
 from baselines.pointnet2 import PointNet2
 from baselines.ppfnet import PPFNet
 from builder.errors import ConfigError
@@ -37,8 +38,6 @@ AFFINE_SHEAR = 10.0
 FEATURE_DIM = 512
 HIDDEN = 128
 POINT_ENCODERS = {"ppfnet": PPFNet, "pointnet2": PointNet2}
-#: How the head sees the two features: ``"sum"`` (the thesis) or ``"compare"``.
-FUSIONS = ("sum", "compare")
 
 
 # ------------------------------------------------------------------------- images

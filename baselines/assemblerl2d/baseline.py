@@ -17,6 +17,7 @@ from baselines.assemblerl2d.config import (
     CHECKPOINT_VERSION,
     FOCAL_ALPHA,
     FOCAL_GAMMA,
+    FUSIONS,
     THESIS_FIGURES,
     WEIGHT_DECAY,
     Settings,
@@ -99,7 +100,7 @@ class AssembleRL2D(Baseline):
                 "drop --resnet-weights/--point-weights")
         self.check_int_options("epochs", "pairs_per_epoch", "val_pairs")
         self.check_choice_option("train_pool", ("budget", "all"))
-        self.check_choice_option("fusion", ("sum", "compare"))
+        self.check_choice_option("fusion", FUSIONS)
         self.check_float_option("lr_scale", 0.0, strict=True)
         self.check_float_option("mismatch", 0.0, below=1.0)
         self.settings = _with_options(self.settings, self.opts)

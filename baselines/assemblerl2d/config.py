@@ -21,6 +21,9 @@ CHECKPOINT_VERSION = 1
 #: The thesis' reported figures (per class), shown next to ours in cards and leaderboard.
 THESIS_FIGURES = ("train accuracy > 95%, validation accuracy > 90%, "
                   "test ≈ 80% (bookcase and table)")
+#: How the head sees the two features (``Settings.fusion``): ``"sum"`` (the thesis) or
+#: ``"compare"`` (:class:`baselines.models.ConformityNet`).
+FUSIONS = ("sum", "compare")
 
 
 @dataclass(frozen=True)
@@ -54,7 +57,7 @@ class Settings:
         another furniture of the same class, labelled 0 (0: the dataset's pairs only,
         the thesis). Negatives only a reader of the drawing can score.
     fusion : str
-        How the head sees the two features (:data:`baselines.models.FUSIONS`): ``"sum"``
+        How the head sees the two features (:data:`FUSIONS`): ``"sum"``
         (the thesis) or ``"compare"`` (the sum and the product of the unit features).
     train_pool : str
         ``"budget"``: the budget caps the training pairs (``max_train_pairs``) and the
