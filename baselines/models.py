@@ -26,7 +26,6 @@ from torch import nn
 from torchvision.transforms import InterpolationMode
 from torchvision.transforms.v2 import functional as TF
 
-from baselines.assemblerl2d.config import FUSIONS
 from baselines.pointnet2 import PointNet2
 from baselines.ppfnet import PPFNet
 from builder.errors import ConfigError
@@ -258,8 +257,8 @@ class ConformityNet(nn.Module):
     def __init__(self, points: nn.Module, resnet_weights: str | Path | None = None,
                  fusion: str = "sum"):
         super().__init__()
-        if fusion not in FUSIONS:
-            raise ConfigError(f"fusion={fusion!r}: expected one of {', '.join(FUSIONS)}")
+        if fusion not in ("sum", "compare"):  # the options' check: config.FUSIONS
+            raise ConfigError(f"fusion={fusion!r}: expected 'sum' or 'compare'")
         self.fusion = fusion
         self.image = resnet18(resnet_weights)
         self.points = points
