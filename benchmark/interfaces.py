@@ -99,7 +99,8 @@ class Options:
             x = float(v)
         except ValueError:
             x = float("nan")
-        if not ((x > low if strict else x >= low) and x < below and x < float("inf")):
+        # below is at most inf, so x < below also refuses inf (and nan fails every test)
+        if not ((x > low if strict else x >= low) and x < below):
             bound = "" if below == float("inf") else f" and < {below:g}"
             raise ConfigError(f"{self.name}: {name}={v!r}: expected a number "
                               f"{'>' if strict else '>='} {low:g}{bound}")
