@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from baselines.assemblerl2d.config import (
+    AUGMENTS,
     CHECKPOINT_FORMAT,
     CHECKPOINT_VERSION,
     FOCAL_ALPHA,
@@ -76,6 +77,8 @@ class AssembleRL2D(Baseline):
                     "for one of another furniture of the class, labelled 0 (default 0)",
         "fusion": "how the head sees the two features: 'sum' (default: the thesis) or "
                   "'compare' (the sum and the product of the unit-length features)",
+        "augment": "the drawings' augmentation while training: 'thesis' (default: "
+                   "RandomAffine(scale=(0.5, 1), shear=10)) or 'none'",
     }
 
     def __init__(self, *, seed=0, budget=None, device="cpu", options=None):
@@ -101,6 +104,7 @@ class AssembleRL2D(Baseline):
         self.check_int_options("epochs", "pairs_per_epoch", "val_pairs")
         self.check_choice_option("train_pool", ("budget", "all"))
         self.check_choice_option("fusion", FUSIONS)
+        self.check_choice_option("augment", AUGMENTS)
         self.check_float_option("lr_scale", 0.0, strict=True)
         self.check_float_option("mismatch", 0.0, below=1.0)
         self.settings = _with_options(self.settings, self.opts)
@@ -314,8 +318,11 @@ class AssembleRL2D(Baseline):
             "epochs": self.epochs,
             "torch_seed": self.torch_seed,
             "transforms": (f"resize {round(s.image_size * 256 / 224)}, centre crop "
-                           f"{s.image_size}, RandomAffine(scale=(0.5, 1), shear=10, fill=white, "
-                           "nearest) while training, ImageNet normalization"),
+                           f"{s.image_size}, "
+                           + ("RandomAffine(scale=(0.5, 1), shear=10, fill=white, nearest) "
+                              "while training, " if s.augment == "thesis" else
+                              "no augmentation, ")
+                           + "ImageNet normalization"),
             "settings": s.to_dict(),
             "threads": threads_of(s),
             "deterministic": True,
@@ -405,9 +412,9 @@ class AssembleRL2D(Baseline):
 
 def _with_options(settings: Settings, opts: dict) -> Settings:
     """``settings`` with the options that override them (``pairs_per_epoch``,
-    ``val_pairs``, ``train_pool``, ``lr_scale``, ``mismatch``, ``fusion``)."""
+    ``val_pairs``, ``train_pool``, ``lr_scale``, ``mismatch``, ``fusion``, ``augment``)."""
     over = {k: int(opts[k]) for k in ("pairs_per_epoch", "val_pairs") if opts.get(k)}
-    for k in ("train_pool", "fusion"):
+    for k in ("train_pool", "fusion", "augment"):
         if opts.get(k):
             over[k] = opts[k]
     if opts.get("lr_scale"):

@@ -24,6 +24,9 @@ THESIS_FIGURES = ("train accuracy > 95%, validation accuracy > 90%, "
 #: How the head sees the two features (``Settings.fusion``): ``"sum"`` (the thesis) or
 #: ``"compare"`` (:class:`baselines.models.ConformityNet`).
 FUSIONS = ("sum", "compare")
+#: The drawings' training augmentation (``Settings.augment``): ``"thesis"`` (the random
+#: affine map of :func:`baselines.models.augment`) or ``"none"`` (the drawing as scored).
+AUGMENTS = ("thesis", "none")
 
 
 @dataclass(frozen=True)
@@ -59,6 +62,11 @@ class Settings:
     fusion : str
         How the head sees the two features (:data:`FUSIONS`): ``"sum"``
         (the thesis) or ``"compare"`` (the sum and the product of the unit features).
+    augment : str
+        The drawings' augmentation while training (:data:`AUGMENTS`): ``"thesis"``
+        (``RandomAffine(scale=(0.5, 1), shear=10)``) or ``"none"``. At 64 px the thesis'
+        map shrinks a drawing to as little as 32 px with nearest sampling, and thin
+        lines drop out (docs/benchmark.md, "Drawings as scored").
     train_pool : str
         ``"budget"``: the budget caps the training pairs (``max_train_pairs``) and the
         epochs draw from those; ``"all"``: the epochs draw from every training pair.
@@ -78,6 +86,7 @@ class Settings:
     lr_scale: float = 1.0
     mismatch: float = 0.0
     fusion: str = "sum"
+    augment: str = "thesis"
 
     def to_dict(self) -> dict:
         d = asdict(self)

@@ -179,6 +179,10 @@ def write_model_card(path: str | Path, model: AssembleRL2D, record: dict,
         "fusion": ("the two features summed (the thesis)" if s.fusion == "sum" else
                    "the head fed the two features' sum and the product of their unit "
                    "vectors (option `fusion=compare`; the thesis sums)"),
+        "augmentation": ("RandomAffine(scale=(0.5, 1), shear=10, fill=white), training only"
+                         if s.augment == "thesis" else
+                         "none (option `augment=none`; the thesis: RandomAffine(scale=(0.5, "
+                         "1), shear=10))"),
         "val_pairs": "all" if s.val_pairs is None else str(s.val_pairs),
         "lr_resnet": f"{rates['resnet18']:g}",
         "lr_points": f"{rates['points']:g}",

@@ -382,7 +382,8 @@ def train_model(
             si, vi, y = train.state_index[idx], train.view_index[idx], train.labels[idx]
             if swap is not None:
                 vi, y = swap(idx, vi, si, y)
-            views = models.augment(train.views[vi], models.affine_params(len(idx), aug))
+            views = (models.augment(train.views[vi], models.affine_params(len(idx), aug))
+                     if settings.augment == "thesis" else train.views[vi])
             images = models.normalize(views).to(device)
             y = y.to(device)
             logits = net(images, train.points[si].to(device), train.normals[si].to(device),

@@ -41,7 +41,7 @@ def test_registered_variants():
         assert set(cls.options) == {"checkpoint", "resnet_weights", "point_weights",
                                     "pretrained", "pretrain_objective", "epochs",
                                     "pairs_per_epoch", "val_pairs", "train_pool", "lr_scale",
-                                    "mismatch", "fusion"}
+                                    "mismatch", "fusion", "augment"}
     assert torch_seed_of(0) == 8  # the thesis' seed
 
 
@@ -365,3 +365,22 @@ def test_compare_fusion_trains_saves_and_reloads(synthetic_data, tmp_path):
     loaded.load(ckpt)
     assert loaded.settings.fusion == "compare"
     np.testing.assert_array_equal(loaded.predict(test), m.predict(test))
+
+
+def test_augment_none_trains_on_the_drawings_as_scored(synthetic_data, monkeypatch):
+    """``augment=none`` never calls the affine map; the default (the thesis) does."""
+    from baselines import models
+
+    calls = []
+    real = models.augment
+    monkeypatch.setattr(models, "augment", lambda v, p: calls.append(len(v)) or real(v, p))
+    train = get_task("conformity").pairs(synthetic_data, "train")
+    m = _model("assemblerl2d-all", augment="none")
+    m.fit(train)
+    assert calls == []
+    assert m.config()["settings"]["augment"] == "none"
+    assert "no augmentation" in m.config()["transforms"]
+    _model("assemblerl2d-all").fit(train)
+    assert sum(calls) > 0
+    with pytest.raises(ConfigError, match="augment"):
+        _model("assemblerl2d-all", augment="flip")
