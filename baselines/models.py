@@ -26,6 +26,7 @@ from torch import nn
 from torchvision.transforms import InterpolationMode
 from torchvision.transforms.v2 import functional as TF
 
+from baselines.choices import DRAWING_CROPS, FUSIONS
 from baselines.pointnet2 import PointNet2
 from baselines.ppfnet import PPFNet
 from builder.errors import ConfigError
@@ -37,10 +38,51 @@ AFFINE_SHEAR = 10.0
 FEATURE_DIM = 512
 HIDDEN = 128
 POINT_ENCODERS = {"ppfnet": PPFNet, "pointnet2": PointNet2}
+#: A pixel darker than this is ink (:func:`crop_to_content`); the background is 255.
+INK_LEVEL = 250
+#: White kept around the ink by :func:`crop_to_content`, as a share of its longer side.
+CONTENT_MARGIN = 0.08
 
 
 # ------------------------------------------------------------------------- images
-def prepare_views(images: np.ndarray, size: int) -> torch.Tensor:
+def crop_to_content(images: np.ndarray, margin: float = CONTENT_MARGIN) -> np.ndarray:
+    """Each drawing's ink in a square around it, scaled back to the drawing's size.
+
+    The camera frames every furniture by the sphere that bounds any of them, so a
+    drawing's lines fill about 150 of its 256 pixels (median over version 2's views). At a
+    64 px crop that leaves a furniture about 38 px across; cropping to the ink first gives
+    it the whole crop. The square is centred on the ink's bounding box, its side the box's
+    longer side times ``(1 + margin) * 256 / 224`` (so that :func:`prepare_views`' centre
+    crop keeps the margin), white beyond the drawing's border.
+
+    Parameters
+    ----------
+    images : (v, h, w) uint8
+        Grey drawings (white background); a drawing without ink is returned unchanged.
+
+    Returns
+    -------
+    cropped : (v, h, w) uint8
+    """
+    # lazy: cv2 is only needed for this option
+    import cv2
+
+    out = np.array(images, dtype=np.uint8, copy=True)
+    v, h, w = out.shape
+    for i in range(v):
+        ys, xs = np.nonzero(images[i] < INK_LEVEL)
+        if not len(xs):
+            continue
+        side = max(xs.max() - xs.min(), ys.max() - ys.min()) + 1
+        half = max(int(math.ceil(side * (1 + margin) * 256 / 224 / 2)), 1)
+        cx, cy = (int(xs.min()) + int(xs.max()) + 1) // 2, (int(ys.min()) + int(ys.max()) + 1) // 2
+        pad = np.pad(images[i], half, constant_values=255)  # the square may pass the border
+        box = pad[cy : cy + 2 * half, cx : cx + 2 * half]
+        out[i] = cv2.resize(box, (w, h), interpolation=cv2.INTER_AREA)
+    return out
+
+
+def prepare_views(images: np.ndarray, size: int, crop: str = "frame") -> torch.Tensor:
     """Resize and centre-crop drawings (the deterministic part of the transforms).
 
     Parameters
@@ -49,11 +91,18 @@ def prepare_views(images: np.ndarray, size: int) -> torch.Tensor:
         Grey drawings (white background).
     size : int
         Crop size (224 in the thesis); the resize is to ``round(size * 256 / 224)``.
+    crop : {"frame", "content"}
+        ``"frame"``: the camera's frame as drawn (the thesis); ``"content"``:
+        :func:`crop_to_content` first.
 
     Returns
     -------
     views : (v, 1, size, size) uint8
     """
+    if crop not in DRAWING_CROPS:
+        raise ConfigError(f"drawing crop {crop!r}: expected one of {', '.join(DRAWING_CROPS)}")
+    if crop == "content":
+        images = crop_to_content(images)
     x = torch.from_numpy(np.ascontiguousarray(images))[:, None]
     x = TF.resize(x, [round(size * 256 / 224)], interpolation=InterpolationMode.BILINEAR,
                   antialias=True)
@@ -257,8 +306,8 @@ class ConformityNet(nn.Module):
     def __init__(self, points: nn.Module, resnet_weights: str | Path | None = None,
                  fusion: str = "sum"):
         super().__init__()
-        if fusion not in ("sum", "compare"):  # the options' check: config.FUSIONS
-            raise ConfigError(f"fusion={fusion!r}: expected 'sum' or 'compare'")
+        if fusion not in FUSIONS:
+            raise ConfigError(f"fusion={fusion!r}: expected one of {', '.join(FUSIONS)}")
         self.fusion = fusion
         self.image = resnet18(resnet_weights)
         self.points = points

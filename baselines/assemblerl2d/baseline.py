@@ -18,7 +18,6 @@ from baselines.assemblerl2d.config import (
     CHECKPOINT_VERSION,
     FOCAL_ALPHA,
     FOCAL_GAMMA,
-    FUSIONS,
     THESIS_FIGURES,
     WEIGHT_DECAY,
     Settings,
@@ -34,6 +33,7 @@ from baselines.assemblerl2d.model_card import (
     write_model_card,
 )
 from baselines.assemblerl2d.pretraining import OBJECTIVES as PRETRAIN_OBJECTIVES
+from baselines.choices import DRAWING_CROPS, FUSIONS
 from benchmark.data import BenchmarkData, PairSet
 from benchmark.interfaces import Baseline
 from benchmark.registry import get_task, register_baseline
@@ -79,6 +79,9 @@ class AssembleRL2D(Baseline):
                   "'compare' (the sum and the product of the unit-length features)",
         "augment": "the drawings' augmentation while training: 'thesis' (default: "
                    "RandomAffine(scale=(0.5, 1), shear=10)) or 'none'",
+        "drawing_crop": "what a drawing is cropped to before the resize: 'frame' (default: "
+                        "the camera's frame, the thesis) or 'content' (a square around its "
+                        "lines; the own-data pretraining uses the same crop)",
     }
 
     def __init__(self, *, seed=0, budget=None, device="cpu", options=None):
@@ -105,6 +108,7 @@ class AssembleRL2D(Baseline):
         self.check_choice_option("train_pool", ("budget", "all"))
         self.check_choice_option("fusion", FUSIONS)
         self.check_choice_option("augment", AUGMENTS)
+        self.check_choice_option("drawing_crop", DRAWING_CROPS)
         self.check_float_option("lr_scale", 0.0, strict=True)
         self.check_float_option("mismatch", 0.0, below=1.0)
         self.settings = _with_options(self.settings, self.opts)
@@ -317,7 +321,9 @@ class AssembleRL2D(Baseline):
             "schedule": "lr = (1 - (epoch - 1) / epochs) * lr0, per epoch",
             "epochs": self.epochs,
             "torch_seed": self.torch_seed,
-            "transforms": (f"resize {round(s.image_size * 256 / 224)}, centre crop "
+            "transforms": (("crop to the drawing's lines (a square, models.crop_to_content), "
+                            if s.drawing_crop == "content" else "")
+                           + f"resize {round(s.image_size * 256 / 224)}, centre crop "
                            f"{s.image_size}, "
                            + ("RandomAffine(scale=(0.5, 1), shear=10, fill=white, nearest) "
                               "while training, " if s.augment == "thesis" else
@@ -412,9 +418,10 @@ class AssembleRL2D(Baseline):
 
 def _with_options(settings: Settings, opts: dict) -> Settings:
     """``settings`` with the options that override them (``pairs_per_epoch``,
-    ``val_pairs``, ``train_pool``, ``lr_scale``, ``mismatch``, ``fusion``, ``augment``)."""
+    ``val_pairs``, ``train_pool``, ``lr_scale``, ``mismatch``, ``fusion``, ``augment``,
+    ``drawing_crop``)."""
     over = {k: int(opts[k]) for k in ("pairs_per_epoch", "val_pairs") if opts.get(k)}
-    for k in ("train_pool", "fusion", "augment"):
+    for k in ("train_pool", "fusion", "augment", "drawing_crop"):
         if opts.get(k):
             over[k] = opts[k]
     if opts.get("lr_scale"):

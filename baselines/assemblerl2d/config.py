@@ -21,9 +21,6 @@ CHECKPOINT_VERSION = 1
 #: The thesis' reported figures (per class), shown next to ours in cards and leaderboard.
 THESIS_FIGURES = ("train accuracy > 95%, validation accuracy > 90%, "
                   "test ≈ 80% (bookcase and table)")
-#: How the head sees the two features (``Settings.fusion``): ``"sum"`` (the thesis) or
-#: ``"compare"`` (:class:`baselines.models.ConformityNet`).
-FUSIONS = ("sum", "compare")
 #: The drawings' training augmentation (``Settings.augment``): ``"thesis"`` (the random
 #: affine map of :func:`baselines.models.augment`) or ``"none"`` (the drawing as scored).
 AUGMENTS = ("thesis", "none")
@@ -60,13 +57,18 @@ class Settings:
         another furniture of the same class, labelled 0 (0: the dataset's pairs only,
         the thesis). Negatives only a reader of the drawing can score.
     fusion : str
-        How the head sees the two features (:data:`FUSIONS`): ``"sum"``
+        How the head sees the two features (:data:`baselines.choices.FUSIONS`): ``"sum"``
         (the thesis) or ``"compare"`` (the sum and the product of the unit features).
     augment : str
         The drawings' augmentation while training (:data:`AUGMENTS`): ``"thesis"``
         (``RandomAffine(scale=(0.5, 1), shear=10)``) or ``"none"``. At 64 px the thesis'
         map shrinks a drawing to as little as 32 px with nearest sampling, and thin
         lines drop out (docs/benchmark.md, "Drawings as scored").
+    drawing_crop : str
+        What the drawings are cropped to before the resize
+        (:data:`baselines.choices.DRAWING_CROPS`): ``"frame"``, the camera's frame (the
+        thesis), or ``"content"``, a square around the drawing's lines. Part of the
+        own-data pretraining's cache key, since the drawing encoder learns on the same crops.
     train_pool : str
         ``"budget"``: the budget caps the training pairs (``max_train_pairs``) and the
         epochs draw from those; ``"all"``: the epochs draw from every training pair.
@@ -87,6 +89,7 @@ class Settings:
     mismatch: float = 0.0
     fusion: str = "sum"
     augment: str = "thesis"
+    drawing_crop: str = "frame"
 
     def to_dict(self) -> dict:
         d = asdict(self)

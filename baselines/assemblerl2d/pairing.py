@@ -101,7 +101,8 @@ def _load(data, settings, state_ids, view_ids, subsets: int):
     n = settings.n_points
     flat = view_ids.reshape(-1)
     images = np.stack([data.image(str(v)) for v in flat])
-    views = torch.cat([models.prepare_views(images[s : s + 256], settings.image_size)
+    views = torch.cat([models.prepare_views(images[s : s + 256], settings.image_size,
+                                            settings.drawing_crop)
                        for s in range(0, len(images), 256)])
     views = views.view(*view_ids.shape, *views.shape[1:])
     p, q = data.clouds(list(state_ids), normals=True, cache=False)
@@ -289,7 +290,8 @@ def pretrain_pairing(data, settings, encoder: str, encoder_kwargs: dict, *,
     }
     drawing = {"encoder": "resnet18",
                "state_dict": {k: v.detach().cpu() for k, v in img_enc.state_dict().items()},
-               "image_size": settings.image_size, **common}
+               "image_size": settings.image_size, "drawing_crop": settings.drawing_crop,
+               **common}
     point = {"encoder": encoder, "encoder_config": pt_enc.config(),
              "state_dict": {k: v.detach().cpu() for k, v in pt_enc.state_dict().items()},
              "n_points": settings.n_points, **common}

@@ -197,7 +197,8 @@ def pretrain_drawings(data, settings, *, epochs: int, per_epoch: int | None,
     view_ids, labels = view_ids[keep], {k: v[keep] for k, v in labels.items()}
     with torch_context("cpu", threads):
         images = np.stack([data.image(v) for v in view_ids])
-        views = torch.cat([models.prepare_views(images[s : s + 256], settings.image_size)
+        views = torch.cat([models.prepare_views(images[s : s + 256], settings.image_size,
+                                            settings.drawing_crop)
                            for s in range(0, len(images), 256)])
         with torch.random.fork_rng(devices=[]):
             torch.default_generator.manual_seed(seed)
@@ -215,7 +216,8 @@ def pretrain_drawings(data, settings, *, epochs: int, per_epoch: int | None,
         "format": DRAWING_FORMAT, "encoder": "resnet18",
         "state_dict": {k: v.detach().cpu() for k, v in enc.state_dict().items()},
         "labels": {k: sizes[k] for k in labels}, "classes": sizes["classes"],
-        "image_size": settings.image_size, "n_examples": len(view_ids),
+        "image_size": settings.image_size, "drawing_crop": settings.drawing_crop,
+        "n_examples": len(view_ids),
         **_common(data, epochs, per_epoch, batch_size, lr, seed, curves),
     }
 
@@ -378,7 +380,15 @@ def ensure_pretrained(data, settings, budget_name: str, encoder: str, encoder_kw
     tag = recipe_tag(work=[epochs, n_views, n_clouds], azimuth_bins=AZIMUTH_BINS,
                      count_bins=COUNT_BINS, drawings=_defaults(pretrain_drawings),
                      points=_defaults(pretrain_points))
-    draw = folder / f"resnet18-s{settings.image_size}-e{epochs}-seed{seed}-{tag}.pt"
+    # a crop other than the thesis' frame is its own drawing stage (and pairing, below)
+    crop = ""
+    if settings.drawing_crop != "frame":
+        # lazy: torch is heavy; the crop's constants live with the image pipeline
+        from baselines import models
+
+        crop = f"-crop{settings.drawing_crop}-" + recipe_tag(
+            ink=models.INK_LEVEL, margin=models.CONTENT_MARGIN)
+    draw = folder / f"resnet18-s{settings.image_size}{crop}-e{epochs}-seed{seed}-{tag}.pt"
     pts = folder / f"{encoder}-{kw}-n{settings.n_points}-e{epochs}-seed{seed}-{tag}.pt"
     t0, cached = time.perf_counter(), {"resnet_weights": draw.is_file(),
                                        "point_weights": pts.is_file()}
@@ -394,7 +404,7 @@ def ensure_pretrained(data, settings, budget_name: str, encoder: str, encoder_kw
 
         p_epochs, p_pairs = pairing.WORK.get(budget_name, pairing.WORK["cpu"])
         p_tag = recipe_tag(constants=pairing.recipe(), run=_defaults(pairing.pretrain_pairing))
-        tag = f"-pairing-e{p_epochs}-n{p_pairs}-{p_tag}"
+        tag = f"-pairing-e{p_epochs}-n{p_pairs}-{p_tag}{crop}"
         p_draw, p_pts = (x.with_name(x.stem + tag + ".pt") for x in (draw, pts))
         for key, path in (("resnet_weights", p_draw), ("point_weights", p_pts)):
             cached[key] = cached[key] and path.is_file()

@@ -41,7 +41,8 @@ def test_registered_variants():
         assert set(cls.options) == {"checkpoint", "resnet_weights", "point_weights",
                                     "pretrained", "pretrain_objective", "epochs",
                                     "pairs_per_epoch", "val_pairs", "train_pool", "lr_scale",
-                                    "mismatch", "fusion", "augment"}
+                                    "mismatch", "fusion", "augment",
+                                    "drawing_crop"}
     assert torch_seed_of(0) == 8  # the thesis' seed
 
 
@@ -384,3 +385,28 @@ def test_augment_none_trains_on_the_drawings_as_scored(synthetic_data, monkeypat
     assert sum(calls) > 0
     with pytest.raises(ConfigError, match="augment"):
         _model("assemblerl2d-all", augment="flip")
+
+
+def test_content_crop_reaches_the_views_and_survives_a_checkpoint(synthetic_data, tmp_path,
+                                                                  monkeypatch):
+    """``drawing_crop=content`` crops every drawing the net sees, training and scoring,
+    and a checkpoint's settings bring it back."""
+    from baselines import models
+
+    seen = []
+    real = models.crop_to_content
+    monkeypatch.setattr(models, "crop_to_content", lambda im: seen.append(len(im)) or real(im))
+    task = get_task("conformity")
+    m = _model("assemblerl2d-all", drawing_crop="content")
+    m.fit(task.pairs(synthetic_data, "train"))
+    assert seen and m.config()["settings"]["drawing_crop"] == "content"
+    assert m.config()["transforms"].startswith("crop to the drawing's lines")
+    test = task.pairs(synthetic_data, "test")
+    scores = m.predict(test)
+    ckpt = m.save_checkpoint(tmp_path / "model.pt")
+    loaded = _model("assemblerl2d-all")
+    loaded.load(ckpt)
+    assert loaded.settings.drawing_crop == "content"
+    n = len(seen)
+    np.testing.assert_array_equal(loaded.predict(test), scores)
+    assert len(seen) > n  # the reloaded model cropped the test drawings too

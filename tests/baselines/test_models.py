@@ -92,3 +92,34 @@ def test_conformity_net_param_groups():
     logits = net(torch.zeros(2, 3, 64, 64), torch.rand(2, 64, 3), torch.rand(2, 64, 3))
     assert logits.shape == (2,)
     assert [m.out_features for m in net.head if isinstance(m, torch.nn.Linear)] == [128, 128, 1]
+
+
+def test_conformity_net_fusions_are_the_options_choices():
+    """The net and the baseline's option read one list (``baselines.choices``)."""
+    from baselines.choices import FUSIONS
+
+    for fusion in FUSIONS:
+        assert models.ConformityNet(models.POINT_ENCODERS["ppfnet"](k=8),
+                                    fusion=fusion).fusion == fusion
+    with pytest.raises(ConfigError, match="expected one of sum, compare"):
+        models.ConformityNet(models.POINT_ENCODERS["ppfnet"](k=8), fusion="product")
+
+
+def test_crop_to_content_fills_the_crop_with_the_lines():
+    imgs = np.full((3, 256, 256), 255, np.uint8)
+    imgs[0, 100:140, 90:110] = 0  # a small box off centre: 40 px tall
+    imgs[1] = _drawing(3)
+    out = models.crop_to_content(imgs)
+    assert out.shape == imgs.shape and out.dtype == np.uint8
+    assert (out[2] == 255).all()  # no ink: unchanged
+    for i in (0, 1):
+        v = models.prepare_views(imgs[i : i + 1], 64, "content")[0, 0].numpy()
+        ys, xs = np.nonzero(v < models.INK_LEVEL)
+        tall = ys.max() - ys.min() + 1
+        # the longer side fills the crop but for the margin; centred
+        assert 64 / (1 + models.CONTENT_MARGIN) - 3 <= max(tall, xs.max() - xs.min() + 1) <= 64
+        assert abs((ys.min() + ys.max()) / 2 - 31.5) <= 2
+        frame = models.prepare_views(imgs[i : i + 1], 64)[0, 0].numpy()
+        assert (frame < models.INK_LEVEL).sum() < (v < models.INK_LEVEL).sum()
+    with pytest.raises(ConfigError, match="drawing crop 'tight'"):
+        models.prepare_views(imgs, 64, "tight")

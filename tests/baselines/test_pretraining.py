@@ -177,3 +177,29 @@ def test_cache_key_follows_each_stage_s_constants(synthetic_data, tmp_path, monk
     c = pretraining.ensure_pretrained(*args, threads=1, root=tmp_path)
     assert c["cached"] == dict.fromkeys(both, False)
     assert all(c[k] != labels[k] for k in both)
+
+
+def test_content_crop_is_its_own_pretraining(synthetic_data, tmp_path):
+    """The drawing stages under ``drawing_crop=content`` are never the frame's files; the
+    label-stage point encoder, which sees no drawing, is shared."""
+    from dataclasses import replace
+
+    import torch
+
+    from baselines.assemblerl2d import SETTINGS, pretraining
+
+    s = SETTINGS["smoke"]
+    content = replace(s, drawing_crop="content")
+    kw = {"threads": 1, "root": tmp_path}
+    frame = pretraining.ensure_pretrained(synthetic_data, s, "smoke", "ppfnet", {"k": s.knn}, **kw)
+    crop = pretraining.ensure_pretrained(synthetic_data, content, "smoke", "ppfnet",
+                                         {"k": s.knn}, **kw)
+    assert crop["cached"] == {"resnet_weights": False, "point_weights": True}
+    assert crop["resnet_weights"] != frame["resnet_weights"]
+    assert crop["point_weights"] == frame["point_weights"]
+    assert torch.load(crop["resnet_weights"], weights_only=False)["drawing_crop"] == "content"
+    paired = pretraining.ensure_pretrained(synthetic_data, content, "smoke", "ppfnet",
+                                           {"k": s.knn}, objective="pairing", **kw)
+    frame_paired = pretraining.ensure_pretrained(synthetic_data, s, "smoke", "ppfnet",
+                                                 {"k": s.knn}, objective="pairing", **kw)
+    assert paired["point_weights"] != frame_paired["point_weights"]  # trained beside the crop
