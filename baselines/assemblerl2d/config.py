@@ -63,7 +63,7 @@ class Settings:
         The drawings' augmentation while training (:data:`AUGMENTS`): ``"thesis"``
         (``RandomAffine(scale=(0.5, 1), shear=10)``) or ``"none"``. At 64 px the thesis'
         map shrinks a drawing to as little as 32 px with nearest sampling, and thin
-        lines drop out (docs/benchmark.md, "Drawings as scored").
+        lines drop out (docs/benchmark.md, "Drawings as the network sees them").
     drawing_crop : str
         What the drawings are cropped to before the resize
         (:data:`baselines.choices.DRAWING_CROPS`): ``"frame"``, the camera's frame (the

@@ -179,6 +179,8 @@ def write_model_card(path: str | Path, model: AssembleRL2D, record: dict,
         "fusion": ("the two features summed (the thesis)" if s.fusion == "sum" else
                    "the head fed the two features' sum and the product of their unit "
                    "vectors (option `fusion=compare`; the thesis sums)"),
+        "crop": ("each drawing cropped to a square around its lines (option "
+                 "`drawing_crop=content`), then " if s.drawing_crop == "content" else ""),
         "augmentation": ("RandomAffine(scale=(0.5, 1), shear=10, fill=white), training only"
                          if s.augment == "thesis" else
                          "none (option `augment=none`; the thesis: RandomAffine(scale=(0.5, "

@@ -118,6 +118,8 @@ def test_result_artifacts(trained):
     assert "| chair |" in card and "pairs/s" in card and "> 95%" in card
     assert "| mismatched drawings | none (the dataset's pairs only" in card
     assert "the two features summed (the thesis), a 3-layer" in card
+    assert "| image size | resize 37, centre crop 32 (the thesis" in card  # the frame, as drawn
+    assert "| augmentation | RandomAffine(scale=(0.5, 1), shear=10, fill=white)" in card
     assert (out / "models" / stem / "model.pt").is_file()
     # the Hub reads the model-index: task, dataset name/version, this run's metric values
     hub = pytest.importorskip("huggingface_hub")
@@ -387,26 +389,34 @@ def test_augment_none_trains_on_the_drawings_as_scored(synthetic_data, monkeypat
         _model("assemblerl2d-all", augment="flip")
 
 
-def test_content_crop_reaches_the_views_and_survives_a_checkpoint(synthetic_data, tmp_path,
-                                                                  monkeypatch):
-    """``drawing_crop=content`` crops every drawing the net sees, training and scoring,
-    and a checkpoint's settings bring it back."""
+def test_content_crop_reaches_the_views_the_card_and_a_checkpoint(synthetic_root, tmp_path,
+                                                                 monkeypatch):
+    """``drawing_crop=content`` crops every drawing the net sees, training and scoring;
+    the card says so (and ``augment=none``); a checkpoint's settings bring the crop back."""
     from baselines import models
+    from benchmark.data import BenchmarkData
 
     seen = []
     real = models.crop_to_content
     monkeypatch.setattr(models, "crop_to_content", lambda im: seen.append(len(im)) or real(im))
-    task = get_task("conformity")
-    m = _model("assemblerl2d-all", drawing_crop="content")
-    m.fit(task.pairs(synthetic_data, "train"))
-    assert seen and m.config()["settings"]["drawing_crop"] == "content"
-    assert m.config()["transforms"].startswith("crop to the drawing's lines")
-    test = task.pairs(synthetic_data, "test")
-    scores = m.predict(test)
-    ckpt = m.save_checkpoint(tmp_path / "model.pt")
+    data = BenchmarkData(synthetic_root)
+    rec = runner.run_one(data, "conformity", "assemblerl2d-all", 0, SMOKE, "cpu",
+                         results_dir=tmp_path, options={"drawing_crop": "content",
+                                                        "augment": "none"})
+    assert seen and rec["baseline_config"]["settings"]["drawing_crop"] == "content"
+    assert rec["baseline_config"]["transforms"].startswith("crop to the drawing's lines")
+    assert "no augmentation" in rec["baseline_config"]["transforms"]
+    folder = tmp_path / "models" / "conformity__assemblerl2d-all__seed0"
+    card = (folder / "README.md").read_text()
+    assert "| image size | each drawing cropped to a square around its lines" in card
+    assert "| augmentation | none (option `augment=none`" in card
     loaded = _model("assemblerl2d-all")
-    loaded.load(ckpt)
+    loaded.load(folder / "model.pt")
     assert loaded.settings.drawing_crop == "content"
     n = len(seen)
-    np.testing.assert_array_equal(loaded.predict(test), scores)
+    test = get_task("conformity").pairs(data, "test")
+    scores = loaded.predict(test)
     assert len(seen) > n  # the reloaded model cropped the test drawings too
+    fresh = _model("assemblerl2d-all", drawing_crop="content", augment="none")
+    fresh.fit(get_task("conformity").pairs(data, "train"))
+    np.testing.assert_array_equal(fresh.predict(test), scores)  # same seed, same scores
