@@ -404,8 +404,10 @@ def ensure_pretrained(data, settings, budget_name: str, encoder: str, encoder_kw
 
         p_epochs, p_pairs = pairing.WORK.get(budget_name, pairing.WORK["cpu"])
         p_tag = recipe_tag(constants=pairing.recipe(), run=_defaults(pairing.pretrain_pairing))
-        tag = f"-pairing-e{p_epochs}-n{p_pairs}-{p_tag}{crop}"
-        p_draw, p_pts = (x.with_name(x.stem + tag + ".pt") for x in (draw, pts))
+        tag = f"-pairing-e{p_epochs}-n{p_pairs}-{p_tag}"
+        p_draw = draw.with_name(draw.stem + tag + ".pt")  # draw's name holds the crop
+        # the point encoder is paired with the crop's drawings: its name needs the crop too
+        p_pts = pts.with_name(pts.stem + tag + crop + ".pt")
         for key, path in (("resnet_weights", p_draw), ("point_weights", p_pts)):
             cached[key] = cached[key] and path.is_file()
         if not (p_draw.is_file() and p_pts.is_file()):
