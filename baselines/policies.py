@@ -5,12 +5,14 @@
     ``rng_for("random-policy", seed, episode seed)``: the floor every learned policy
     must beat; its success rate falls fast with the number of parts.
 
-``greedy-oracle3d``, ``greedy-learned2d``
+``greedy-oracle3d``, ``greedy-learned2d``, ``greedy-redraw2d``
     Evaluates every valid action's reward without taking it
     (:meth:`benchmark.envs.AssembleEnv.peek`, side-effect free) and takes the best;
     ties are broken at random (same generator as above). With ``oracle3d``, whose
     reward ranks every correct attach above every wrong one, this assembles every
-    furniture: a check of the task and the reward rather than a contender.
+    furniture: a check of the task and the reward rather than a contender. With
+    ``redraw2d`` (the state redrawn against the goal drawing, privileged) it measures
+    what the drawing itself can tell an agent.
 """
 
 from __future__ import annotations
@@ -76,3 +78,12 @@ class GreedyLearned2D(_Greedy):
 
     description = "one-step greedy on the learned2d reward (conformity to the drawing)"
     reward = "learned2d"
+
+
+@register_baseline("greedy-redraw2d")
+class GreedyRedraw2D(_Greedy):
+    """One-step greedy on the redraw2d reward (the state redrawn against the drawing)."""
+
+    description = ("one-step greedy on the redraw2d reward (a privileged 2D reference: "
+                   "reads the state's meshes)")
+    reward = "redraw2d"

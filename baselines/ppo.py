@@ -1,4 +1,5 @@
-"""PPO with a graph policy (the AssembleRL setup): ``ppo-oracle3d`` and ``ppo-learned2d``.
+"""PPO with a graph policy (the AssembleRL setup): ``ppo-oracle3d``, ``ppo-learned2d`` and
+``ppo-redraw2d``.
 
 sb3-contrib's :class:`~sb3_contrib.MaskablePPO` (invalid actions masked out of the
 policy's distribution) with :class:`GraphExtractor`, a message-passing network over
@@ -222,3 +223,12 @@ class PPOLearned2D(_PPO):
 
     description = "MaskablePPO, graph policy, learned2d reward (trained per furniture)"
     reward = "learned2d"
+
+
+@register_baseline("ppo-redraw2d")
+class PPORedraw2D(_PPO):
+    """MaskablePPO with the graph policy, trained on the redraw2d reward."""
+
+    description = ("MaskablePPO, graph policy, redraw2d reward (a privileged 2D reference; "
+                   "trained per furniture)")
+    reward = "redraw2d"

@@ -462,7 +462,8 @@ def _add_env_args(p, *, episodes: int, episodes_help: str) -> None:
                    help="comma-separated ids (default: the 16 version-1 furniture)")
     p.add_argument("--episodes", type=cliargs.int_range(1, 100_000), default=episodes,
                    help=episodes_help)
-    p.add_argument("--reward", choices=["oracle3d", "learned2d"], default="oracle3d")
+    p.add_argument("--reward", choices=["oracle3d", "learned2d", "redraw2d"], default="oracle3d",
+                   help="redraw2d: a privileged 2D reference (draws the state's meshes)")
     _add_learned2d_args(p, checkpoint_help="trained weights of a --reward-model that trains",
                         option_help="an option of the --reward-model (repeatable)")
     p.add_argument("--reward-seed", type=cliargs.SEED, default=0, metavar="K",

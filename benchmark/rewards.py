@@ -1,4 +1,4 @@
-"""Reward providers of the assembly environment: ``oracle3d`` and ``learned2d``.
+"""Reward providers of the assembly environment: ``oracle3d``, ``learned2d``, ``redraw2d``.
 
 A provider scores an assembly state (:class:`builder.states.AssemblyState`) with a
 *potential* ``phi(s)``; the environment's reward for a valid step ``s -> s'`` is::
@@ -71,10 +71,12 @@ from scipy.spatial import cKDTree
 from benchmark.data import PairSet
 from benchmark.interfaces import Baseline
 from benchmark.registry import get_baseline
-from builder import geometry, sample
+from builder import difficulty, geometry, sample
 from builder.camera import view_azimuths
+from builder.difficulty import TOL_PX
 from builder.errors import ConfigError, UnknownNameError
 from builder.pointcloud import sample_state
+from builder.render import render_furniture
 
 #: Potentials kept per provider (states are small keys; clouds are not kept).
 CACHE_STATES = 200_000
@@ -514,13 +516,93 @@ class Learned2D(RewardProvider):
                 **({"score_floor": self.score_floor} if self.score_floor != SCORE_FLOOR else {})}
 
 
+# ------------------------------------------------------------------------ redraw2d
+class Redraw2D(RewardProvider):
+    """A privileged 2D reference: the state redrawn like the goal, its lines against the goal's.
+
+    It reads more than the drawing and a cloud: the state's part meshes and poses, which
+    the environment holds. The state is drawn by the goal's own renderer and camera
+    (:func:`builder.render.render_furniture` at ``goal_azimuth``, the goal's size), and
+    every line pixel of that drawing is scored by its distance to the goal's nearest line
+    pixel (:func:`builder.difficulty.distance_to_lines`)::
+
+        distance = mean over the state's line pixels of that distance, in goal pixels
+        recall   = share of the goal's line pixels within ``tol`` px of the state's lines
+        phi      = recall_weight * recall - distance
+
+    A correct partial state is a part of the goal's picture, so its lines mostly lie on
+    the goal's; a wrong attach draws lines where the goal has none. What strays in a
+    correct state is what the complete furniture hides: a table's column drawn before
+    its top covers it. ``recall`` credits progress, as ``oracle3d``'s coverage does
+    (the complete furniture scores ``phi = recall_weight``); on validation furniture
+    weights 0 to 8 won the same decisions (docs/benchmark.md, "A 2D ceiling"). It is
+    what the drawing can tell of a state when read by redrawing, the reference a
+    ``learned2d`` reward is measured against, not a competitor: it needs the meshes,
+    which a reward of the drawing and a cloud does not have. A state with no line pixel
+    in view has ``distance`` 0.
+
+    Parameters
+    ----------
+    recall_weight : float
+        Weight of ``recall`` in ``phi`` (>= 0).
+    tol : float
+        Pixels within which a goal line pixel counts as drawn, for ``recall`` (> 0).
+    """
+
+    name = "redraw2d"
+
+    def __init__(self, furniture, *, goal=None, goal_azimuth: float | None = None,
+                 bonus: float = 1.0, recall_weight: float = 1.0, tol: float = TOL_PX):
+        super().__init__(furniture, goal=goal, goal_azimuth=goal_azimuth, bonus=bonus)
+        if goal is None or goal_azimuth is None:
+            raise ConfigError("redraw2d needs the goal drawing and its azimuth")
+        goal = np.asarray(goal)
+        if goal.ndim != 2 or goal.shape[0] != goal.shape[1]:
+            raise ConfigError(f"redraw2d: the goal must be a square (s, s) drawing, "
+                              f"got shape {goal.shape}")
+        if not (np.isfinite(recall_weight) and recall_weight >= 0 and np.isfinite(tol)
+                and tol > 0):
+            raise ConfigError(f"redraw2d: need recall_weight >= 0 and tol > 0 "
+                              f"(got {recall_weight!r}, {tol!r})")
+        self.recall_weight, self.tol = float(recall_weight), float(tol)
+        self.size = int(goal.shape[0])
+        self._goal_lines = difficulty.line_mask(goal)
+        self._to_goal = difficulty.distance_to_lines(self._goal_lines)
+
+    def measures(self, state) -> dict:
+        """``distance``, ``recall`` and ``phi`` of one state (uncached)."""
+        img = render_furniture(self.furniture, self.goal_azimuth, state.pose_map(),
+                               size=self.size)
+        lines = difficulty.line_mask(img)
+        d = self._to_goal[lines]
+        distance = float(d.mean()) if d.size else 0.0
+        recall = 0.0
+        if self._goal_lines.any():
+            near = difficulty.distance_to_lines(lines)[self._goal_lines] <= self.tol
+            recall = float(near.mean())
+        return {"phi": self.recall_weight * recall - distance, "distance": distance,
+                "recall": recall, "line_pixels": int(d.size)}
+
+    def _score(self, states):
+        out = []
+        for s in states:
+            m = self.measures(s)
+            out.append((float(m["phi"]), m))
+        return out
+
+    def config(self) -> dict:
+        return {**super().config(), "recall_weight": self.recall_weight, "tol": self.tol,
+                "privileged": True}
+
+
 #: Reward name -> provider class.
-REWARDS: dict[str, Callable[..., RewardProvider]] = {"oracle3d": Oracle3D, "learned2d": Learned2D}
+REWARDS: dict[str, Callable[..., RewardProvider]] = {
+    "oracle3d": Oracle3D, "learned2d": Learned2D, "redraw2d": Redraw2D}
 
 
 def make_reward(name: str, furniture, *, goal=None, goal_azimuth=None,
                 **kwargs) -> RewardProvider:
-    """A provider by name (``oracle3d`` or ``learned2d``) with its keyword options."""
+    """A provider by name (``oracle3d``, ``learned2d`` or ``redraw2d``) with its keyword options."""
     try:
         cls = REWARDS[name]
     except KeyError:
