@@ -279,14 +279,15 @@ def _evaluate_assembly(args, tasks, policies, seeds, budget, device, results_dir
             raise ConfigError("--reward-seed is the seed of a --reward-checkpoint's model; "
                               "without one the reward is trained with each run's seed")
         reward_kwargs["learned2d"]["seed"] = args.reward_seed
-    log.info("assembly: tasks %s; policies %s; seeds %s; budget %s; device %s; learned2d "
-             "model %s", ", ".join(tasks), ", ".join(policies), seeds, budget.name, device,
-             args.reward_model)
+    uses_learned2d = any(getattr(get_baseline(p), "reward", None) == "learned2d"
+                         for p in policies)
+    log.info("assembly: tasks %s; policies %s; seeds %s; budget %s; device %s%s",
+             ", ".join(tasks), ", ".join(policies), seeds, budget.name, device,
+             f"; learned2d model {args.reward_model}" if uses_learned2d else "")
     # a learned2d model that trains, with no checkpoint: trained as each task says, once
     # per (task, seed), before the policies that use it
     train_reward = (not args.reward_checkpoint and getattr(
-        get_baseline(args.reward_model), "trains", False) and any(
-        getattr(get_baseline(p), "reward", None) == "learned2d" for p in policies))
+        get_baseline(args.reward_model), "trains", False) and uses_learned2d)
     if args.reward_task is not None:
         if not train_reward:
             raise ConfigError("--reward-task names what a learned2d model that trains is "

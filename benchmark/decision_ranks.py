@@ -131,7 +131,7 @@ def rank_decisions(
     episodes : int
         Correct assemblies walked per furniture (environment seeds ``0 .. episodes-1``).
     reward : str
-        The environment's reward (``oracle3d`` or ``learned2d``).
+        The environment's reward (``oracle3d``, ``learned2d`` or ``redraw2d``).
     n_points : int
         Observed cloud size (the reward's own cloud is set by ``reward_kwargs``).
     reward_kwargs : dict, optional

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -85,3 +87,20 @@ def test_greedy_redraw2d_runs_as_a_policy(tmp_path):
                                  "cpu", furniture=[FID], episodes=1, results_dir=tmp_path)
     assert rec["env"]["reward"] == "redraw2d" and rec["baseline"] == "greedy-redraw2d"
     assert rec["metrics"]["n_episodes"] == 1 and "success_rate" in rec["metrics"]
+
+
+def test_rank_decisions_takes_the_redraw2d_reward(capsys):
+    from benchmark.cli import main
+
+    code = main(["rank-decisions", "--furniture", FID, "--episodes", "1", "--n-points", "64",
+                 "--reward", "redraw2d", "--json"])
+    assert code == 0
+    fig = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert fig["reward"] == "redraw2d" and fig["all"]["decisions"] == 3
+    # the second decision is lost to occlusion: the right plate, which the finished
+    # table's top hides, strays farther from the goal's lines than a plate on its other face
+    steps = fig["per_furniture"][FID]["by_step"]
+    assert [s["win_rate"] for s in steps] == [1.0, 0.0, 1.0]
+    code = main(["rank-decisions", "--furniture", FID, "--reward", "redraw2d",
+                 "--reward-view", "goal"])
+    assert code == 2 and "apply to --reward learned2d" in capsys.readouterr().err
