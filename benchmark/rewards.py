@@ -54,6 +54,14 @@ evaluate candidate actions without side effects (:meth:`AssembleEnv.peek`).
     ``view="goal"``: the model is offered the goal drawing's own azimuth as its only
     view (the environment's camera, which it knows) instead of searching the split's
     azimuths as in the conformity tasks, where a drawing's view is unknown.
+
+``redraw2d`` (a privileged 2D reference)
+    The state drawn by the goal's own renderer and camera, from its meshes, and its
+    lines compared with the goal's (:class:`Redraw2D`): what the drawing can tell of a
+    state, the reference a ``learned2d`` reward is measured against.
+
+The module holds the three providers (one concept: what the environment's reward can
+be), which is why it runs past 600 lines.
 """
 
 from __future__ import annotations
@@ -535,8 +543,8 @@ class Redraw2D(RewardProvider):
     correct state is what the complete furniture hides: a table's column drawn before
     its top covers it. ``recall`` credits progress, as ``oracle3d``'s coverage does
     (the complete furniture scores ``phi = recall_weight``); on validation furniture
-    weights 0 to 8 won the same decisions (docs/benchmark.md, "A 2D ceiling"). It is
-    what the drawing can tell of a state when read by redrawing, the reference a
+    weights 0 to 8 won the same decisions (docs/benchmark.md, Assembly, "Tenth round").
+    It is what the drawing can tell of a state when read by redrawing, the reference a
     ``learned2d`` reward is measured against, not a competitor: it needs the meshes,
     which a reward of the drawing and a cloud does not have. A state with no line pixel
     in view has ``distance`` 0.
@@ -560,11 +568,14 @@ class Redraw2D(RewardProvider):
         if goal.ndim != 2 or goal.shape[0] != goal.shape[1]:
             raise ConfigError(f"redraw2d: the goal must be a square (s, s) drawing, "
                               f"got shape {goal.shape}")
-        if not (np.isfinite(recall_weight) and recall_weight >= 0 and np.isfinite(tol)
-                and tol > 0):
+        try:
+            w, t = float(recall_weight), float(tol)
+        except (TypeError, ValueError):
+            w = t = float("nan")
+        if not (np.isfinite(w) and w >= 0 and np.isfinite(t) and t > 0):
             raise ConfigError(f"redraw2d: need recall_weight >= 0 and tol > 0 "
                               f"(got {recall_weight!r}, {tol!r})")
-        self.recall_weight, self.tol = float(recall_weight), float(tol)
+        self.recall_weight, self.tol = w, t
         self.size = int(goal.shape[0])
         self._goal_lines = difficulty.line_mask(goal)
         self._to_goal = difficulty.distance_to_lines(self._goal_lines)

@@ -73,6 +73,7 @@ def test_phi_weighs_recall_against_distance(table):
 @pytest.mark.parametrize("kwargs, match", [
     ({"recall_weight": -1.0}, "recall_weight"),
     ({"tol": 0.0}, "tol"),
+    ({"recall_weight": "much"}, "recall_weight"),
     ({"goal_azimuth": None}, "azimuth"),
     ({"goal": np.zeros((4, 5), np.uint8)}, "square"),
 ])
