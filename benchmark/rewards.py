@@ -153,8 +153,20 @@ class RewardProvider(abc.ABC):
         return {"name": self.name, "bonus": self.bonus}
 
 
+class _PerState(RewardProvider):
+    """A provider that measures one state at a time: :meth:`measures` gives ``phi`` and
+    the terms that explain it."""
+
+    @abc.abstractmethod
+    def measures(self, state) -> dict:
+        """``{"phi": float, ...terms}`` of one state (uncached)."""
+
+    def _score(self, states):
+        return [(float(m["phi"]), m) for m in map(self.measures, states)]
+
+
 # ------------------------------------------------------------------------ oracle3d
-class Oracle3D(RewardProvider):
+class Oracle3D(_PerState):
     """ICP-aligned incompleteness and incorrectness against the target cloud.
 
     Parameters
@@ -275,13 +287,6 @@ class Oracle3D(RewardProvider):
             "incorrectness": incorrectness,
             "icp_shift": float(np.linalg.norm(transform[:3, 3])),
         }
-
-    def _score(self, states):
-        out = []
-        for s in states:
-            m = self.measures(s)
-            out.append((float(m["phi"]), m))
-        return out
 
     def config(self) -> dict:
         return {
@@ -525,7 +530,7 @@ class Learned2D(RewardProvider):
 
 
 # ------------------------------------------------------------------------ redraw2d
-class Redraw2D(RewardProvider):
+class Redraw2D(_PerState):
     """A privileged 2D reference: the state redrawn like the goal, its lines against the goal's.
 
     It reads more than the drawing and a cloud: the state's part meshes and poses, which
@@ -593,13 +598,6 @@ class Redraw2D(RewardProvider):
             recall = float(near.mean())
         return {"phi": self.recall_weight * recall - distance, "distance": distance,
                 "recall": recall, "line_pixels": int(d.size)}
-
-    def _score(self, states):
-        out = []
-        for s in states:
-            m = self.measures(s)
-            out.append((float(m["phi"]), m))
-        return out
 
     def config(self) -> dict:
         return {**super().config(), "recall_weight": self.recall_weight, "tol": self.tol,
