@@ -42,6 +42,10 @@ POINT_ENCODERS = {"ppfnet": PPFNet, "pointnet2": PointNet2}
 INK_LEVEL = 250
 #: White kept around the ink by :func:`crop_to_content`, as a share of its longer side.
 CONTENT_MARGIN = 0.08
+#: The thesis' resize before its centre crop: to ``size * 256 / 224`` for a ``size`` crop.
+RESIZE_RATIO = 256 / 224
+#: Drawings :func:`prepare_views` resizes at a time (bounds the float intermediate).
+VIEW_CHUNK = 256
 
 
 # ------------------------------------------------------------------------- images
@@ -74,7 +78,7 @@ def crop_to_content(images: np.ndarray, margin: float = CONTENT_MARGIN) -> np.nd
         if not len(xs):
             continue
         side = max(xs.max() - xs.min(), ys.max() - ys.min()) + 1
-        half = max(int(math.ceil(side * (1 + margin) * 256 / 224 / 2)), 1)
+        half = max(int(math.ceil(side * (1 + margin) * RESIZE_RATIO / 2)), 1)
         cx, cy = (int(xs.min()) + int(xs.max()) + 1) // 2, (int(ys.min()) + int(ys.max()) + 1) // 2
         pad = np.pad(images[i], half, constant_values=255)  # the square may pass the border
         box = pad[cy : cy + 2 * half, cx : cx + 2 * half]
@@ -88,9 +92,10 @@ def prepare_views(images: np.ndarray, size: int, crop: str = "frame") -> torch.T
     Parameters
     ----------
     images : (v, h, w) uint8
-        Grey drawings (white background).
+        Grey drawings (white background), any number: resized :data:`VIEW_CHUNK` at a
+        time.
     size : int
-        Crop size (224 in the thesis); the resize is to ``round(size * 256 / 224)``.
+        Crop size (224 in the thesis); the resize is to ``round(size * RESIZE_RATIO)``.
     crop : {"frame", "content"}
         ``"frame"``: the camera's frame as drawn (the thesis); ``"content"``:
         :func:`crop_to_content` first.
@@ -101,12 +106,18 @@ def prepare_views(images: np.ndarray, size: int, crop: str = "frame") -> torch.T
     """
     if crop not in DRAWING_CROPS:
         raise ConfigError(f"drawing crop {crop!r}: expected one of {', '.join(DRAWING_CROPS)}")
-    if crop == "content":
-        images = crop_to_content(images)
-    x = torch.from_numpy(np.ascontiguousarray(images))[:, None]
-    x = TF.resize(x, [round(size * 256 / 224)], interpolation=InterpolationMode.BILINEAR,
-                  antialias=True)
-    return TF.center_crop(x, [size, size])
+    if not len(images):
+        return torch.empty((0, 1, size, size), dtype=torch.uint8)
+    out = []
+    for s in range(0, len(images), VIEW_CHUNK):
+        chunk = images[s : s + VIEW_CHUNK]
+        if crop == "content":
+            chunk = crop_to_content(chunk)
+        x = torch.from_numpy(np.ascontiguousarray(chunk))[:, None]
+        x = TF.resize(x, [round(size * RESIZE_RATIO)], interpolation=InterpolationMode.BILINEAR,
+                      antialias=True)
+        out.append(TF.center_crop(x, [size, size]))
+    return torch.cat(out)
 
 
 def affine_params(n: int, generator: torch.Generator) -> torch.Tensor:

@@ -101,9 +101,7 @@ def _load(data, settings, state_ids, view_ids, subsets: int):
     n = settings.n_points
     flat = view_ids.reshape(-1)
     images = np.stack([data.image(str(v)) for v in flat])
-    views = torch.cat([models.prepare_views(images[s : s + 256], settings.image_size,
-                                            settings.drawing_crop)
-                       for s in range(0, len(images), 256)])
+    views = models.prepare_views(images, settings.image_size, settings.drawing_crop)
     views = views.view(*view_ids.shape, *views.shape[1:])
     p, q = data.clouds(list(state_ids), normals=True, cache=False)
     pts = np.empty((len(state_ids) * subsets, n, 3), np.float32)

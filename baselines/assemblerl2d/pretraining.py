@@ -197,9 +197,7 @@ def pretrain_drawings(data, settings, *, epochs: int, per_epoch: int | None,
     view_ids, labels = view_ids[keep], {k: v[keep] for k, v in labels.items()}
     with torch_context("cpu", threads):
         images = np.stack([data.image(v) for v in view_ids])
-        views = torch.cat([models.prepare_views(images[s : s + 256], settings.image_size,
-                                            settings.drawing_crop)
-                           for s in range(0, len(images), 256)])
+        views = models.prepare_views(images, settings.image_size, settings.drawing_crop)
         with torch.random.fork_rng(devices=[]):
             torch.default_generator.manual_seed(seed)
             enc = models.resnet18()

@@ -220,10 +220,7 @@ def load_inputs(pairs: PairSet, settings: Settings, *, cache: bool) -> Inputs:
             pts[s + i], nrm[s + i] = p[i, keep], q[i, keep]
     images = np.stack([pairs.data.image(v) for v in view_ids]) if len(view_ids) else np.empty(
         (0, 256, 256), np.uint8)
-    views = torch.cat([models.prepare_views(images[s : s + 256], settings.image_size,
-                                            settings.drawing_crop)
-                       for s in range(0, len(images), 256)]) if len(images) else torch.empty(
-        (0, 1, settings.image_size, settings.image_size), dtype=torch.uint8)
+    views = models.prepare_views(images, settings.image_size, settings.drawing_crop)
     return Inputs(
         view_index=torch.from_numpy(view_index.astype(np.int64)),
         state_index=torch.from_numpy(state_index.astype(np.int64)),

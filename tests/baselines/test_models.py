@@ -26,6 +26,18 @@ def test_prepare_views_is_resize_and_centre_crop():
     assert small.shape == (2, 1, 112, 112) and small.dtype == torch.uint8
 
 
+def test_prepare_views_takes_any_number_of_drawings(monkeypatch):
+    """Resized a chunk at a time, the same views as one by one; none gives none."""
+    monkeypatch.setattr(models, "VIEW_CHUNK", 3)
+    imgs = np.stack([_drawing(i) for i in range(7)])
+    for crop in ("frame", "content"):
+        got = models.prepare_views(imgs, 64, crop)
+        one = torch.cat([models.prepare_views(imgs[i : i + 1], 64, crop) for i in range(7)])
+        assert got.shape == (7, 1, 64, 64) and torch.equal(got, one)
+    empty = models.prepare_views(np.empty((0, 256, 256), np.uint8), 64)
+    assert empty.shape == (0, 1, 64, 64) and empty.dtype == torch.uint8
+
+
 def test_augment_is_torchvision_random_affine():
     views = models.prepare_views(np.stack([_drawing(2)]), 112)
     for scale, shear in [(0.5, 10.0), (0.8, -4.0), (1.0, 0.0)]:
