@@ -537,7 +537,7 @@ class Redraw2D(_PerState):
     the environment holds. The state is drawn by the goal's own renderer and camera
     (:func:`builder.render.render_furniture` at ``goal_azimuth``, the goal's size), and
     every line pixel of that drawing is scored by its distance to the goal's nearest line
-    pixel (:func:`builder.difficulty.distance_to_lines`)::
+    pixel (the masks of :class:`builder.difficulty.Drawing`, as line F1 takes them)::
 
         distance = mean over the state's line pixels of that distance, in goal pixels
         recall   = share of the goal's line pixels within ``tol`` px of the state's lines
@@ -582,22 +582,20 @@ class Redraw2D(_PerState):
                               f"(got {recall_weight!r}, {tol!r})")
         self.recall_weight, self.tol = w, t
         self.size = int(goal.shape[0])
-        self._goal_lines = difficulty.line_mask(goal)
-        self._to_goal = difficulty.distance_to_lines(self._goal_lines)
+        self._goal = difficulty.Drawing.of(goal)
+        self._goal_pixels = int(np.count_nonzero(self._goal.lines))
 
     def measures(self, state) -> dict:
         """``distance``, ``recall`` and ``phi`` of one state (uncached)."""
-        img = render_furniture(self.furniture, self.goal_azimuth, state.pose_map(),
-                               size=self.size)
-        lines = difficulty.line_mask(img)
-        d = self._to_goal[lines]
+        drawn = difficulty.Drawing.of(render_furniture(
+            self.furniture, self.goal_azimuth, state.pose_map(), size=self.size))
+        d = self._goal.dist[drawn.lines]
         distance = float(d.mean()) if d.size else 0.0
-        recall = 0.0
-        if self._goal_lines.any():
-            near = difficulty.distance_to_lines(lines)[self._goal_lines] <= self.tol
-            recall = float(near.mean())
+        # counts over counts, as difficulty.line_f1_masks takes its recall
+        recall = (np.count_nonzero(drawn.within(self.tol) & self._goal.lines)
+                  / self._goal_pixels) if self._goal_pixels else 0.0
         return {"phi": self.recall_weight * recall - distance, "distance": distance,
-                "recall": recall, "line_pixels": int(d.size)}
+                "recall": float(recall), "line_pixels": int(d.size)}
 
     def config(self) -> dict:
         return {**super().config(), "recall_weight": self.recall_weight, "tol": self.tol,
