@@ -149,6 +149,10 @@ class Baseline(Options, abc.ABC):
     #: Reads more than a drawing and a cloud (e.g. the state's meshes): a ceiling, not a
     #: competitor; results say ``privileged: true`` and the leaderboard shows it apart.
     privileged: ClassVar[bool] = False
+    #: Its training reads the training states' meshes (the dataset's USD layers), e.g. to
+    #: redraw them as targets; scoring reads only drawings and clouds. Data without USD
+    #: layers (the synthetic test data) cannot train it.
+    trains_on_meshes: ClassVar[bool] = False
 
     def __init__(
         self,

@@ -583,19 +583,14 @@ class Redraw2D(_PerState):
         self.recall_weight, self.tol = w, t
         self.size = int(goal.shape[0])
         self._goal = difficulty.Drawing.of(goal)
-        self._goal_pixels = int(np.count_nonzero(self._goal.lines))
 
     def measures(self, state) -> dict:
         """``distance``, ``recall`` and ``phi`` of one state (uncached)."""
-        drawn = difficulty.Drawing.of(render_furniture(
+        lines = difficulty.line_mask(render_furniture(
             self.furniture, self.goal_azimuth, state.pose_map(), size=self.size))
-        d = self._goal.dist[drawn.lines]
-        distance = float(d.mean()) if d.size else 0.0
-        # counts over counts, as difficulty.line_f1_masks takes its recall
-        recall = (np.count_nonzero(drawn.within(self.tol) & self._goal.lines)
-                  / self._goal_pixels) if self._goal_pixels else 0.0
+        distance, recall = difficulty.distance_and_recall(lines, self._goal, self.tol)
         return {"phi": self.recall_weight * recall - distance, "distance": distance,
-                "recall": float(recall), "line_pixels": int(d.size)}
+                "recall": float(recall), "line_pixels": int(np.count_nonzero(lines))}
 
     def config(self) -> dict:
         return {**super().config(), "recall_weight": self.recall_weight, "tol": self.tol,

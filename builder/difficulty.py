@@ -190,6 +190,29 @@ def line_f1_masks(a: Drawing, b: Drawing, tol: float = TOL_PX) -> float:
     return 0.0 if precision + recall == 0 else 2 * precision * recall / (precision + recall)
 
 
+def distance_and_recall(lines: np.ndarray, goal: Drawing,
+                        tol: float = TOL_PX) -> tuple[float, float]:
+    """How drawn ``lines`` ``(s, s) bool`` stray from a ``goal`` drawing and cover it.
+
+    Returns
+    -------
+    distance : float
+        Mean distance (px) from the lines' pixels to the goal's nearest line pixel; 0.0
+        when there are no lines.
+    recall : float
+        Share of the goal's line pixels within ``tol`` px of the lines; 0.0 when the
+        goal has none.
+    """
+    d = goal.dist[lines]
+    distance = float(d.mean()) if d.size else 0.0
+    n = int(np.count_nonzero(goal.lines))
+    if not n:
+        return distance, 0.0
+    near = near_lines(lines) if tol == TOL_PX else distance_to_lines(lines) <= tol
+    # counts over counts, as line_f1_masks takes its recall
+    return distance, np.count_nonzero(near & goal.lines) / n
+
+
 def compare(negative: np.ndarray | Drawing, positive: np.ndarray | Drawing) -> tuple[float, float]:
     """``(outline_iou, line_f1)`` of two drawings (images ``(s, s) uint8`` or :class:`Drawing`)."""
     a = negative if isinstance(negative, Drawing) else Drawing.of(negative)

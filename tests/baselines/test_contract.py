@@ -2,7 +2,7 @@
 scikit-learn's estimator checks: a new entry point gets them without writing a test.
 
 Per conformity baseline: it fits (when it trains) and predicts on the synthetic
-dataset (a privileged one, which reads meshes, on the smoke build), its scores are a
+dataset (a privileged one, or one that trains on meshes, on the smoke build), its scores are a
 finite ``(n,)`` array in [0, 1], its result record passes the results schema, and the
 same seed gives the same scores. Per policy: it acts on a procedural furniture (no
 assets needed) with valid actions only, its record passes the schema, and the same
@@ -51,8 +51,9 @@ def test_every_entry_is_a_well_formed_class():
 @pytest.mark.parametrize("name", _params(Baseline))
 def test_conformity_baseline_contract(name, synthetic_data, request, tmp_path):
     task = "conformity"
-    if getattr(BASELINES.get(name), "privileged", False):
-        # a privileged baseline reads what the synthetic data lacks (meshes): a real build
+    cls = BASELINES.get(name)
+    if getattr(cls, "privileged", False) or getattr(cls, "trains_on_meshes", False):
+        # it reads what the synthetic data lacks (meshes): a real build
         from benchmark.data import BenchmarkData
 
         synthetic_data = BenchmarkData(request.getfixturevalue("smoke_dataset"))

@@ -356,3 +356,24 @@ def test_world_frame_part_scenes_draw_what_one_merged_scene_draws(bookcase):
     # more triangles than merge_faces: the per-part scenes in the parts' frames, as before
     big = render.LineRenderer.posed(prepared, complete, f.id, merge_faces=0, world_parts=True)
     assert isinstance(big._scene, render._PartsScene)
+
+
+def test_distance_and_recall_hand_counted():
+    from builder.difficulty import Drawing, distance_and_recall
+
+    goal_lines = np.zeros((32, 32), bool)
+    goal_lines[10, 5:25] = True  # 20 px
+    goal = Drawing(goal_lines, goal_lines)
+    drawn = np.zeros((32, 32), bool)
+    drawn[10, 5:15] = True  # on the goal: distance 0, covers 10 (+2 within 2 px)
+    drawn[20, 5] = True  # 10 px away
+    d, r = distance_and_recall(drawn, goal)
+    # the distance transform is cv2's 3x3 approximation of 10 px
+    assert goal.dist[20, 5] == pytest.approx(10.0, abs=0.5)
+    assert d == pytest.approx(goal.dist[20, 5] / 11.0)
+    assert r == pytest.approx(12 / 20)
+    assert distance_and_recall(np.zeros_like(drawn), goal) == (0.0, 0.0)
+    d1, r1 = distance_and_recall(drawn, goal, tol=1.0)
+    assert r1 == pytest.approx(11 / 20) and d1 == d
+    empty = Drawing(np.zeros_like(drawn), np.zeros_like(drawn))
+    assert distance_and_recall(drawn, empty)[1] == 0.0

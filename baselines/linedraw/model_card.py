@@ -1,0 +1,94 @@
+"""The model card of a trained ``linedraw`` model (``README.md`` beside its checkpoint)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from builder.store import atomic_write_text
+
+if TYPE_CHECKING:
+    from baselines.linedraw.baseline import LineDraw
+
+
+def _fmt(m: dict | None) -> str:
+    if not m or m.get("value") is None:
+        return "–"
+    ci = m.get("ci95")
+    return f"{m['value']:.3f} [{ci[0]:.3f}, {ci[1]:.3f}]" if ci else f"{m['value']:.3f}"
+
+
+def _num(x, digits: int = 3) -> str:
+    return "–" if x is None else f"{x:.{digits}f}"
+
+
+def write_model_card(path: str | Path, model: LineDraw, record: dict,
+                     checkpoint: Path) -> Path:
+    """Write the card of a trained (or loaded) model atomically; returns the path."""
+    rep = model.report or {}
+    s = model.settings
+    trained = model.trained_on or {}
+    tds = trained.get("dataset") or {}
+    ds = record.get("dataset", {})
+    m = record.get("metrics", {})
+    hard = (record.get("hard") or {}).get("metrics", {})
+    abl = (record.get("ablation") or {}).get("shuffled_drawing") or {}
+    lines = [
+        f"# Model card: {model.name}",
+        "",
+        model.description,
+        "",
+        "## Model",
+        "",
+        f"- LineNet, width {s.width}: surfel splats (radius {s.radius} px, 6 channels) in, "
+        f"line logits out; a line where the logit exceeds {s.threshold}",
+        f"- score: sigmoid of the best, over every {s.azimuth_step}-th azimuth of the split, "
+        f"of {s.recall_weight} x recall - distance (px) against the drawing's lines",
+        f"- trained {s.epochs} epochs on {s.crop} px crops, batch {s.batch_size}, AdamW lr "
+        f"{s.lr} (one cycle), weight decay {s.weight_decay}, line-pixel weight {s.pos_weight}",
+        f"- seed {model.seed} (torch seed {model.torch_seed}); checkpoint: `{checkpoint}`",
+        "",
+        "## Training data",
+        "",
+        f"- task `{trained.get('task')}`, split `{trained.get('split')}`: "
+        f"{trained.get('n_states')} states of {trained.get('n_furniture')} furniture, each "
+        f"redrawn from its USD meshes at one random azimuth of the split; dataset "
+        f"{tds.get('name')} {tds.get('version')} (fingerprint {tds.get('fingerprint')})",
+        f"- budget: {record.get('budget')}",
+        "",
+        "## Evaluation",
+        "",
+        f"Task `{record.get('task')}` on {ds.get('name')} {ds.get('version')} "
+        f"(fingerprint {ds.get('fingerprint')}):",
+        "",
+        "| metric | value [95% CI] |",
+        "|---|---:|",
+        f"| AUROC | {_fmt(m.get('auroc'))} |",
+        f"| hard-tier AUROC | {_fmt(hard.get('auroc'))} |",
+        f"| shuffled-drawing AUROC | {_fmt(abl.get('auroc'))} |",
+        "",
+        "## Training curves",
+        "",
+        "Line-pixel precision and recall (exact pixels, no tolerance) on a fixed sample of "
+        "validation states.",
+        "",
+        "| epoch | train loss | val precision | val recall |",
+        "|---:|---:|---:|---:|",
+    ]
+    for c in (rep.get("curves") or {}).values():
+        for i, e in enumerate(c["epoch"]):
+            lines.append(f"| {e} | {_num(c['train_loss'][i], 4)} | "
+                         f"{_num(c['val_precision'][i])} | {_num(c['val_recall'][i])} |")
+    lines += [
+        "",
+        "## Limitations",
+        "",
+        "- Relies on the benchmark's camera protocol and on the dataset renderer's line "
+        "style: drawings of another camera or style are out of distribution.",
+        "- A sparse cloud (2048 points) leaves thin parts and small gaps between parts "
+        "under the disks' radius; lines there are guesses.",
+        "- States whose drawing equals the goal's (a part turned onto a symmetric pose, or "
+        "hidden) score as the goal does: no drawing can tell them apart.",
+        "",
+    ]
+    return atomic_write_text(path, "\n".join(lines))

@@ -1,0 +1,173 @@
+"""``linedraw``: the surfel splat, the crop the scoring takes, training on redrawn states,
+scores, checkpoints, and the line measure it shares with ``redraw2d``."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from baselines.linedraw import SETTINGS, LineDraw
+from baselines.linedraw.baseline import MARGIN_PX, _cover_box, balanced_states
+from baselines.linedraw.net import LineNet
+from baselines.linedraw.splat import CHANNELS, splat
+from benchmark.budget import get_budget
+from benchmark.data import BenchmarkData
+from benchmark.registry import get_task
+from builder import camera
+from builder.errors import ConfigError, DatasetError
+
+SMOKE = get_budget("smoke")
+
+
+def _square(n=4000, facing=True, seed=0):
+    """Points of a flat square through the origin, facing the azimuth-0 camera (or away)."""
+    cam = camera.Camera(0.0)
+    f = cam.eye / np.linalg.norm(cam.eye)  # towards the eye
+    right, down = cam.rotation[0], cam.rotation[1]
+    uv = np.random.default_rng(seed).uniform(-0.15, 0.15, (n, 2))
+    pts = uv[:, :1] * right + uv[:, 1:] * down
+    nrm = np.tile(f if facing else -f, (n, 1))
+    return pts.astype(np.float32), nrm.astype(np.float32)
+
+
+# ---------------------------------------------------------------------- splat
+def test_splat_of_a_facing_square_is_one_smooth_face():
+    pts, nrm = _square()
+    img = splat(pts, nrm, 0.0, radius=3)
+    assert img.shape == (CHANNELS, 256, 256) and img.dtype == np.float32
+    cover = img[0] > 0
+    # the square fills a solid block: no holes inside its box
+    v, u = np.nonzero(cover)
+    inner = cover[v.min() + 4:v.max() - 3, u.min() + 4:u.max() - 3]
+    assert inner.all()
+    # one normal, towards the camera (camera frame z is forward)
+    np.testing.assert_allclose(img[2:5][:, cover].T, [[0.0, 0.0, -1.0]] * cover.sum(), atol=1e-5)
+    # tangent-plane depth: a face seen head-on has one depth, not one per disk
+    depth = img[1][cover]
+    assert depth.max() - depth.min() < 1e-3
+    assert (img[5][cover] >= 0).all() and (img[5][cover] <= 1).all()
+
+
+def test_splat_drops_back_faces_and_ignores_point_order():
+    pts, nrm = _square()
+    assert not splat(pts, -nrm, 0.0).any()  # normals away from the eye: hidden
+    perm = np.random.default_rng(1).permutation(len(pts))
+    np.testing.assert_array_equal(splat(pts, nrm, 0.0), splat(pts[perm], nrm[perm], 0.0))
+
+
+def test_the_nearer_face_wins():
+    pts, nrm = _square()
+    toward = (camera.Camera(0.0).eye / camera.DISTANCE).astype(np.float32)
+    both = np.concatenate([pts, pts + 0.1 * toward]), np.concatenate([nrm, nrm])
+    img = splat(*both, 0.0)
+    near = splat(pts + 0.1 * toward, nrm, 0.0)
+    cover = near[0] > 0
+    np.testing.assert_allclose(img[1][cover], near[1][cover], atol=1e-6)
+
+
+def test_cover_box_keeps_the_margin_and_the_grid():
+    cover = np.zeros((256, 256), bool)
+    cover[100:121, 60:67] = True
+    box = v0, v1, u0, u1 = _cover_box(cover, 256)
+    assert all(b % 4 == 0 for b in box)
+    assert v0 <= 100 - MARGIN_PX and v1 >= 121 + MARGIN_PX
+    assert u0 <= 60 - MARGIN_PX and u1 >= 67 + MARGIN_PX
+    edge = np.zeros((256, 256), bool)
+    edge[0:3, 250:256] = True
+    assert _cover_box(edge, 256) == (0, 44, 208, 256)
+
+
+def test_a_crop_with_the_margin_gives_the_full_image_logits():
+    """Scoring runs the network on the covered box with its margin only: the margin
+    must exceed the receptive field, or the lines over the cloud would differ from the
+    full image's."""
+    torch.manual_seed(0)
+    net = LineNet(16).eval()
+    pts, nrm = _square(2000)
+    x = splat(pts, nrm, 0.0)
+    v0, v1, u0, u1 = _cover_box(x[0] > 0, 256)
+    vv, uu = np.nonzero(x[0] > 0)
+    with torch.no_grad():
+        full = net(torch.from_numpy(x[None]))[0, 0].numpy()
+        crop = net(torch.from_numpy(np.ascontiguousarray(x[None, :, v0:v1, u0:u1])))[0, 0].numpy()
+    inner = (slice(vv.min(), vv.max() + 1), slice(uu.min(), uu.max() + 1))
+    got = crop[inner[0].start - v0:inner[0].stop - v0, inner[1].start - u0:inner[1].stop - u0]
+    np.testing.assert_allclose(got, full[inner], atol=1e-5)
+
+
+# ------------------------------------------------------------------- the model
+def test_balanced_states_take_each_furniture_alike():
+    import pandas as pd
+
+    t = pd.DataFrame({"state_id": [f"s{i:02d}" for i in range(9)],
+                      "furniture_id": ["a"] * 6 + ["b"] * 3})
+    got = balanced_states(t, 2, np.random.default_rng(0))
+    assert len(got) == 4 and sum(g in {"s06", "s07", "s08"} for g in got) == 2
+    assert got == balanced_states(t, 2, np.random.default_rng(0))
+    assert len(balanced_states(t, 5, np.random.default_rng(0))) == 8  # b has 3
+
+
+@pytest.fixture(scope="module")
+def fitted(smoke_dataset):
+    data = BenchmarkData(smoke_dataset)
+    m = LineDraw(seed=0, budget=SMOKE)
+    m.fit(get_task("conformity").pairs(data, "train"))
+    return data, m
+
+
+@pytest.mark.slow
+def test_fit_reports_curves_and_predicts_scores(fitted, tmp_path):
+    data, m = fitted
+    rep = m.training_report()
+    c = rep["curves"]["linedraw"]
+    assert c["epoch"] == [1] and np.isfinite(c["train_loss"]).all()
+    assert 0 <= c["val_precision"][0] <= 1 and 0 <= c["val_recall"][0] <= 1
+    assert m.trained_on["n_states"] > 0 and m.trained_on["split"] == "train"
+    test = get_task("conformity").pairs(data, "test")
+    sub = test.subset(np.arange(min(6, len(test))))
+    s = m.predict(sub)
+    assert s.shape == (len(sub),) and ((s >= 0) & (s <= 1)).all()
+    # a checkpoint gives the same scores back
+    path = m.save_checkpoint(tmp_path / "model.pt")
+    again = LineDraw(seed=0, budget=SMOKE, options={"checkpoint": str(path)})
+    again.fit(sub)
+    np.testing.assert_array_equal(again.predict(sub), s)
+    loaded = LineDraw(seed=3, budget=SMOKE)
+    loaded.load(path)
+    assert loaded.seed == 0 and loaded.settings == m.settings
+
+
+@pytest.mark.slow
+def test_lines_are_the_score_of_a_pair(fitted):
+    """The score is the logistic of recall_weight * recall - distance of the predicted
+    lines at the best azimuth: recomputed here from lines() for one pair."""
+    from builder import difficulty
+
+    data, m = fitted
+    pairs = get_task("conformity").pairs(data, "test").subset([0])
+    row = pairs.frame.iloc[0]
+    pts, nrm = data.clouds([row["state_id"]], normals=True)
+    goal = difficulty.Drawing.of(data.image(row["view_id"]))
+    best = max(
+        m.settings.recall_weight * r - d for d, r in (
+            difficulty.distance_and_recall(m.lines(pts[0], nrm[0], float(a)), goal)
+            for a in m.scoring_azimuths(data, "test")))
+    assert m.predict(pairs)[0] == pytest.approx(1.0 / (1.0 + np.exp(-best)))
+
+
+def test_training_needs_usd_layers(synthetic_data):
+    m = LineDraw(seed=0, budget=SMOKE)
+    with pytest.raises(DatasetError, match="USD layer"):
+        m.fit(get_task("conformity").pairs(synthetic_data, "train"))
+
+
+def test_bad_options_are_refused():
+    with pytest.raises(ConfigError, match="states_per_furniture"):
+        LineDraw(budget=SMOKE, options={"states_per_furniture": "0"})
+    with pytest.raises(ConfigError, match="recall_weight"):
+        LineDraw(budget=SMOKE, options={"recall_weight": "-1"})
+    with pytest.raises(RuntimeError, match="before fit"):
+        LineDraw(budget=SMOKE).predict(None)
+    assert LineDraw(budget=SMOKE, options={"recall_weight": "2"}).settings.recall_weight == 2.0
+    assert SETTINGS["cpu"].recall_weight == 4.0 and SETTINGS["cpu"].threshold == 0.0
