@@ -56,9 +56,10 @@ class Settings:
         Logit above which a pixel is a predicted line (0: probability 0.5).
     recall_weight : float
         ``phi = recall_weight * recall - distance`` (chosen on validation).
-    azimuth_step : int
-        Scoring searches every ``azimuth_step``-th azimuth of the split (the
-        ``learned2d`` reward at ``view="goal"`` gives one).
+    azimuth_deg : int
+        Scoring searches the split's azimuths that are multiples of ``azimuth_deg``
+        degrees (all of them where none is, e.g. the ``learned2d`` reward's one goal
+        azimuth at ``view="goal"``).
     val_states : int
         Validation states whose line precision and recall are measured per epoch.
     threads : int
@@ -75,7 +76,7 @@ class Settings:
     pos_weight: float = 2.0
     threshold: float = 0.0
     recall_weight: float = 4.0
-    azimuth_step: int = 10
+    azimuth_deg: int = 10
     val_states: int = 600
     threads: int = 2
 
@@ -85,11 +86,11 @@ class Settings:
 
 SETTINGS: dict[str, Settings] = {
     "smoke": Settings(width=8, states_per_furniture=2, epochs=1, crop=64, val_states=16,
-                      azimuth_step=30),
+                      azimuth_deg=30),
     # about 6 min on 2 cores on version 2 (5,690 training states, 569 furniture)
     "cpu": Settings(),
     "full": Settings(width=48, states_per_furniture=30, epochs=10, val_states=1500,
-                     azimuth_step=2),
+                     azimuth_deg=5),
 }
 
 
@@ -137,7 +138,8 @@ class LineDraw(Baseline):
         "epochs": "training epochs (default: the budget's)",
         "states_per_furniture": "training states per training furniture (default: the "
                                 "budget's)",
-        "azimuth_step": "score every k-th azimuth of the split (default: the budget's)",
+        "azimuth_deg": "score the split's azimuths that are multiples of k degrees "
+                       "(default: the budget's)",
         "recall_weight": "phi = recall_weight * recall - distance (default: the budget's, "
                          "chosen on validation)",
     }
@@ -145,8 +147,8 @@ class LineDraw(Baseline):
     def __init__(self, *, seed=0, budget=None, device="cpu", options=None):
         super().__init__(seed=seed, budget=budget, device=device, options=options)
         self.settings = SETTINGS[self.budget.name]
-        self.check_int_options("epochs", "states_per_furniture", "azimuth_step")
-        for key in ("epochs", "states_per_furniture", "azimuth_step"):
+        self.check_int_options("epochs", "states_per_furniture", "azimuth_deg")
+        for key in ("epochs", "states_per_furniture", "azimuth_deg"):
             if self.opts.get(key) is not None:
                 self.settings = replace(self.settings, **{key: int(self.opts[key])})
         w = self.check_float_option("recall_weight", 0.0)
@@ -346,7 +348,9 @@ class LineDraw(Baseline):
 
     # --------------------------------------------------------------- predicting
     def scoring_azimuths(self, data, split: str) -> np.ndarray:
-        return np.asarray(data.azimuths(split), dtype=np.int64)[::self.settings.azimuth_step]
+        a = np.asarray(data.azimuths(split), dtype=np.int64)
+        mine = a[a % self.settings.azimuth_deg == 0]
+        return mine if len(mine) else a
 
     def lines(self, points: np.ndarray, normals: np.ndarray, azimuth: float,
               size: int = camera.SIZE) -> np.ndarray:
@@ -441,7 +445,7 @@ class LineDraw(Baseline):
         self.seed, self.torch_seed = int(blob["seed"]), int(blob["torch_seed"])
         # options given now (e.g. recall_weight) win over the checkpoint's settings
         saved = replace(Settings(), **blob["settings"])
-        mine = {k: getattr(self.settings, k) for k in ("azimuth_step", "recall_weight")
+        mine = {k: getattr(self.settings, k) for k in ("azimuth_deg", "recall_weight")
                 if self.opts.get(k) is not None}
         self.settings = replace(saved, **mine)
         net = self._new_net(self.settings)

@@ -42,7 +42,8 @@ def write_model_card(path: str | Path, model: LineDraw, record: dict,
         "",
         f"- LineNet, width {s.width}: surfel splats (radius {s.radius} px, 6 channels) in, "
         f"line logits out; a line where the logit exceeds {s.threshold}",
-        f"- score: sigmoid of the best, over every {s.azimuth_step}-th azimuth of the split, "
+        f"- score: sigmoid of the best, over the split's azimuths at multiples of "
+        f"{s.azimuth_deg} degrees, "
         f"of {s.recall_weight} x recall - distance (px) against the drawing's lines",
         f"- trained {s.epochs} epochs on {s.crop} px crops, batch {s.batch_size}, AdamW lr "
         f"{s.lr} (one cycle), weight decay {s.weight_decay}, line-pixel weight {s.pos_weight}",

@@ -171,3 +171,17 @@ def test_bad_options_are_refused():
         LineDraw(budget=SMOKE).predict(None)
     assert LineDraw(budget=SMOKE, options={"recall_weight": "2"}).settings.recall_weight == 2.0
     assert SETTINGS["cpu"].recall_weight == 4.0 and SETTINGS["cpu"].threshold == 0.0
+
+
+def test_scoring_azimuths_are_multiples_of_the_step():
+    class Data:
+        def __init__(self, a):
+            self.a = np.asarray(a)
+
+        def azimuths(self, split):
+            return self.a
+
+    m = LineDraw(budget=SMOKE, options={"azimuth_deg": "10"})
+    assert m.scoring_azimuths(Data(range(90)), "test").tolist() == list(range(0, 90, 10))
+    assert m.scoring_azimuths(Data(range(0, 90, 10)), "test").tolist() == list(range(0, 90, 10))
+    assert m.scoring_azimuths(Data([45]), "test").tolist() == [45]  # learned2d view="goal"
