@@ -136,6 +136,10 @@ def test_fit_reports_curves_and_predicts_scores(fitted, tmp_path):
     loaded = LineDraw(seed=3, budget=SMOKE)
     loaded.load(path)
     assert loaded.seed == 0 and loaded.settings == m.settings
+    written = m.save_artifacts(tmp_path / "out", "conformity__linedraw__seed0",
+                               {"task": "conformity"})
+    card = written[-1].read_text()
+    assert written[0].name == "model.pt" and "| 1 |" in card and "val precision" in card
 
 
 @pytest.mark.slow
