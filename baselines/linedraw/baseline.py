@@ -8,10 +8,11 @@ from __future__ import annotations
 
 import time
 from dataclasses import asdict, dataclass, replace
-from pathlib import Path
 
+import cv2
 import numpy as np
 
+from baselines.checkpointed import Checkpointed
 from baselines.linedraw.splat import CHANNELS, splat
 from baselines.render_compare import UsdScenes
 from benchmark.data import PairSet
@@ -19,7 +20,7 @@ from benchmark.interfaces import Baseline
 from benchmark.progress import track
 from benchmark.registry import get_task, register_baseline
 from builder import camera, difficulty, render
-from builder.errors import ConfigError, DatasetError
+from builder.errors import DatasetError
 from builder.geometry import rng_for, stable_seed
 
 CHECKPOINT_FORMAT = "assembly2d-linedraw"
@@ -56,6 +57,11 @@ class Settings:
         Logit above which a pixel is a predicted line (0: probability 0.5).
     recall_weight : float
         ``phi = recall_weight * recall - distance`` (chosen on validation).
+    match : str
+        ``"lines"``: the measures of the predicted lines (logit above ``threshold``);
+        ``"soft"``: the same measures weighted by the line probabilities (distance: the
+        probability-weighted mean; recall: the mean over the drawing's line pixels of
+        the highest probability within 2 px), so no pixel flips at a threshold.
     azimuth_deg : int
         Scoring searches the split's azimuths that are multiples of ``azimuth_deg``
         degrees (all of them where none is, e.g. the ``learned2d`` reward's one goal
@@ -76,6 +82,7 @@ class Settings:
     pos_weight: float = 2.0
     threshold: float = 0.0
     recall_weight: float = 4.0
+    match: str = "lines"
     azimuth_deg: int = 10
     val_states: int = 600
     threads: int = 2
@@ -124,10 +131,14 @@ def _cover_box(cover: np.ndarray, size: int) -> tuple[int, int, int, int]:
 
 
 @register_baseline("linedraw")
-class LineDraw(Baseline):
+class LineDraw(Checkpointed, Baseline):
     """Predicts the cloud's line drawing at each azimuth; line distance and recall
     against the drawing, best azimuth."""
 
+    checkpoint_format = CHECKPOINT_FORMAT
+    checkpoint_version = CHECKPOINT_VERSION
+    settings_type = Settings
+    scoring_settings = ("azimuth_deg", "recall_weight", "match")
     trains = True
     trains_on_meshes = True
     description = ("predicts the line drawing of the cloud's surfel splat at each azimuth "
@@ -142,6 +153,8 @@ class LineDraw(Baseline):
                        "(default: the budget's)",
         "recall_weight": "phi = recall_weight * recall - distance (default: the budget's, "
                          "chosen on validation)",
+        "match": "'lines' (default): measure the predicted lines; 'soft': weigh the measures "
+                 "by the line probabilities",
     }
 
     def __init__(self, *, seed=0, budget=None, device="cpu", options=None):
@@ -151,6 +164,9 @@ class LineDraw(Baseline):
         for key in ("epochs", "states_per_furniture", "azimuth_deg"):
             if self.opts.get(key) is not None:
                 self.settings = replace(self.settings, **{key: int(self.opts[key])})
+        self.check_choice_option("match", ("lines", "soft"))
+        if self.opts.get("match") is not None:
+            self.settings = replace(self.settings, match=self.opts["match"])
         w = self.check_float_option("recall_weight", 0.0)
         if w is not None:
             self.settings = replace(self.settings, recall_weight=w)
@@ -250,6 +266,7 @@ class LineDraw(Baseline):
         # lazy: torch is heavy; only code that builds a model imports it
         import torch
 
+        self.net.eval()  # batch norm's running statistics, whoever loaded the net
         with torch.no_grad():
             return self.net(torch.from_numpy(np.ascontiguousarray(x, np.float32))).numpy()[:, 0]
 
@@ -352,9 +369,10 @@ class LineDraw(Baseline):
         mine = a[a % self.settings.azimuth_deg == 0]
         return mine if len(mine) else a
 
-    def lines(self, points: np.ndarray, normals: np.ndarray, azimuth: float,
-              size: int = camera.SIZE) -> np.ndarray:
-        """``(size, size) bool``: the predicted line drawing of one cloud at an azimuth.
+    def logits(self, points: np.ndarray, normals: np.ndarray, azimuth: float,
+               size: int = camera.SIZE) -> np.ndarray:
+        """``(size, size) float32``: line logits of one cloud at an azimuth (``-inf``
+        beyond the covered box and its margin, where no line is predicted).
 
         Parameters
         ----------
@@ -364,9 +382,26 @@ class LineDraw(Baseline):
             raise RuntimeError(f"{self.name}: lines() before fit()")
         x = splat(points, normals, azimuth, size=size, radius=self.settings.radius)
         v0, v1, u0, u1 = _cover_box(x[0] > 0, size)
-        out = np.zeros((size, size), bool)
-        out[v0:v1, u0:u1] = self._logits(x[None, :, v0:v1, u0:u1])[0] > self.settings.threshold
+        out = np.full((size, size), -np.inf, np.float32)
+        out[v0:v1, u0:u1] = self._logits(x[None, :, v0:v1, u0:u1])[0]
         return out
+
+    def lines(self, points: np.ndarray, normals: np.ndarray, azimuth: float,
+              size: int = camera.SIZE) -> np.ndarray:
+        """``(size, size) bool``: the predicted line drawing of one cloud at an azimuth."""
+        return self.logits(points, normals, azimuth, size) > self.settings.threshold
+
+    def measures(self, logits: np.ndarray, drawing: difficulty.Drawing) -> tuple[float, float]:
+        """``(distance, recall)`` of predicted line ``logits`` against a drawing, by
+        :attr:`Settings.match`."""
+        if self.settings.match == "lines":
+            return difficulty.distance_and_recall(logits > self.settings.threshold, drawing)
+        p = 1.0 / (1.0 + np.exp(-logits.astype(np.float64)))
+        total = p.sum()
+        distance = float((p * drawing.dist).sum() / total) if total > 0 else 0.0
+        near = cv2.dilate(p, difficulty.NEAR_KERNEL)
+        recall = float(near[drawing.lines].mean()) if drawing.lines.any() else 0.0
+        return distance, recall
 
     def predict(self, pairs: PairSet) -> np.ndarray:
         if self.net is None:
@@ -392,9 +427,9 @@ class LineDraw(Baseline):
                         if v not in memo:
                             memo[v] = difficulty.Drawing.of(data.image(v))
                         size = memo[v].lines.shape[0]
-                    drawn = self.lines(pts[j], nrm[j], float(a), size)
+                    logits = self.logits(pts[j], nrm[j], float(a), size)
                     for r in rows:
-                        dist, rec = difficulty.distance_and_recall(drawn, memo[views[r]])
+                        dist, rec = self.measures(logits, memo[views[r]])
                         best[r] = max(best[r], w * rec - dist)
         # the score is the logistic of phi: the ranking of phi, and learned2d's logit
         # potential gives phi back
@@ -412,59 +447,8 @@ class LineDraw(Baseline):
                 "tolerance_px": difficulty.TOL_PX, "trained_on": self.trained_on,
                 "checkpoint": (self.checkpoint_meta or {}).get("path")}
 
-    def checkpoint_blob(self) -> dict:
-        return {
-            "format": CHECKPOINT_FORMAT, "format_version": CHECKPOINT_VERSION,
-            "baseline": self.name, "seed": self.seed, "torch_seed": self.torch_seed,
-            "budget": self.budget.to_dict(), "settings": self.settings.to_dict(),
-            "trained_on": self.trained_on, "training": self.report,
-            "model": self.net.state_dict(),
-        }
-
-    def save_checkpoint(self, path: str | Path) -> Path:
-        # lazy: torch is heavy; only code that builds a model imports it
-        from baselines.assemblerl2d.training import save_blob
-
-        if self.net is None:
-            raise RuntimeError(f"{self.name}: nothing trained to save")
-        return save_blob(self.checkpoint_blob(), path)
-
-    def load(self, path: str | Path) -> None:
-        """Load a :meth:`save_checkpoint` file (the ``learned2d`` reward's hook)."""
-        self._load_checkpoint(path, check_seed=False)
-
-    def _load_checkpoint(self, path: str | Path, *, check_seed: bool = True) -> None:
-        # lazy: torch is heavy; only code that builds a model imports it
-        from baselines import models
-
-        blob = models.load_checkpoint(path, CHECKPOINT_FORMAT, CHECKPOINT_VERSION, "model",
-                                      "a linedraw")
-        if check_seed and blob.get("seed") != self.seed:
-            raise ConfigError(f"--checkpoint {path}: trained with seed {blob.get('seed')}; "
-                              f"run with --seeds {blob.get('seed')}")
-        self.seed, self.torch_seed = int(blob["seed"]), int(blob["torch_seed"])
-        # options given now (e.g. recall_weight) win over the checkpoint's settings
-        saved = replace(Settings(), **blob["settings"])
-        mine = {k: getattr(self.settings, k) for k in ("azimuth_deg", "recall_weight")
-                if self.opts.get(k) is not None}
-        self.settings = replace(saved, **mine)
-        net = self._new_net(self.settings)
-        try:
-            net.load_state_dict(blob["model"])
-        except RuntimeError as exc:
-            raise ConfigError(f"--checkpoint {path}: the model does not fit "
-                              f"({str(exc).splitlines()[0]})") from None
-        self.net = net.eval()
-        self.trained_on = blob.get("trained_on")
-        self.report = dict(blob.get("training") or {}, checkpoint=str(path))
-        self.checkpoint_meta = {"path": str(path), "budget": blob.get("budget")}
-
-    def save_artifacts(self, out_dir: str | Path, stem: str, record: dict) -> list[Path]:
-        """``models/<stem>/model.pt`` (unless loaded from one) and its model card."""
-        # lazy: torch is heavy; only code that builds a model imports it
-        from baselines import models
-
+    def _card_writer(self):
         # lazy: torch is heavy; only code that builds a model imports it
         from baselines.linedraw.model_card import write_model_card
 
-        return models.save_artifacts(self, out_dir, stem, record, write_model_card)
+        return write_model_card

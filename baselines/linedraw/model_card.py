@@ -5,21 +5,11 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from baselines.cards import evaluation_section, fmt_num
 from builder.store import atomic_write_text
 
 if TYPE_CHECKING:
     from baselines.linedraw.baseline import LineDraw
-
-
-def _fmt(m: dict | None) -> str:
-    if not m or m.get("value") is None:
-        return "–"
-    ci = m.get("ci95")
-    return f"{m['value']:.3f} [{ci[0]:.3f}, {ci[1]:.3f}]" if ci else f"{m['value']:.3f}"
-
-
-def _num(x, digits: int = 3) -> str:
-    return "–" if x is None else f"{x:.{digits}f}"
 
 
 def write_model_card(path: str | Path, model: LineDraw, record: dict,
@@ -29,10 +19,6 @@ def write_model_card(path: str | Path, model: LineDraw, record: dict,
     s = model.settings
     trained = model.trained_on or {}
     tds = trained.get("dataset") or {}
-    ds = record.get("dataset", {})
-    m = record.get("metrics", {})
-    hard = (record.get("hard") or {}).get("metrics", {})
-    abl = (record.get("ablation") or {}).get("shuffled_drawing") or {}
     lines = [
         f"# Model card: {model.name}",
         "",
@@ -57,17 +43,7 @@ def write_model_card(path: str | Path, model: LineDraw, record: dict,
         f"{tds.get('name')} {tds.get('version')} (fingerprint {tds.get('fingerprint')})",
         f"- budget: {record.get('budget')}",
         "",
-        "## Evaluation",
-        "",
-        f"Task `{record.get('task')}` on {ds.get('name')} {ds.get('version')} "
-        f"(fingerprint {ds.get('fingerprint')}):",
-        "",
-        "| metric | value [95% CI] |",
-        "|---|---:|",
-        f"| AUROC | {_fmt(m.get('auroc'))} |",
-        f"| hard-tier AUROC | {_fmt(hard.get('auroc'))} |",
-        f"| shuffled-drawing AUROC | {_fmt(abl.get('auroc'))} |",
-        "",
+        *evaluation_section(record),
         "## Training curves",
         "",
         "Line-pixel precision and recall (exact pixels, no tolerance) on a fixed sample of "
@@ -78,8 +54,9 @@ def write_model_card(path: str | Path, model: LineDraw, record: dict,
     ]
     for c in (rep.get("curves") or {}).values():
         for i, e in enumerate(c["epoch"]):
-            lines.append(f"| {e} | {_num(c['train_loss'][i], 4)} | "
-                         f"{_num(c['val_precision'][i])} | {_num(c['val_recall'][i])} |")
+            lines.append(f"| {e} | {fmt_num(c['train_loss'][i])} | "
+                         f"{fmt_num(c['val_precision'][i], 3)} | "
+                         f"{fmt_num(c['val_recall'][i], 3)} |")
     lines += [
         "",
         "## Limitations",

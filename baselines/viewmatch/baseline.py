@@ -14,10 +14,10 @@ import os
 import sys
 import time
 from dataclasses import asdict, dataclass, replace
-from pathlib import Path
 
 import numpy as np
 
+from baselines.checkpointed import Checkpointed
 from baselines.viewmatch.ranking import (
     decision_members,
     decisions_or_none,
@@ -128,9 +128,12 @@ def _auroc(labels: np.ndarray, scores: np.ndarray) -> float | None:
 
 
 @register_baseline("viewmatch")
-class ViewMatch(Baseline):
+class ViewMatch(Checkpointed, Baseline):
     """Two-branch CNN: the drawing vs. the cloud splatted at each azimuth, pooled (max)."""
 
+    checkpoint_format = CHECKPOINT_FORMAT
+    checkpoint_version = CHECKPOINT_VERSION
+    settings_type = Settings
     trains = True
     description = ("drawing vs. depth+normal splats of the cloud at every view azimuth; "
                    "two-branch CNN, max over azimuths")
@@ -557,55 +560,8 @@ class ViewMatch(Baseline):
         }
 
     # -------------------------------------------------------------- checkpoints
-    def checkpoint_blob(self) -> dict:
-        return {
-            "format": CHECKPOINT_FORMAT, "format_version": CHECKPOINT_VERSION,
-            "baseline": self.name, "seed": self.seed, "torch_seed": self.torch_seed,
-            "budget": self.budget.to_dict(), "settings": self.settings.to_dict(),
-            "trained_on": self.trained_on, "training": self.report,
-            "model": self.net.state_dict(),
-        }
-
-    def save_checkpoint(self, path: str | Path) -> Path:
-        # lazy: torch is heavy; only code that builds a model imports it
-        from baselines.assemblerl2d.training import save_blob
-
-        if self.net is None:
-            raise RuntimeError(f"{self.name}: nothing trained to save")
-        return save_blob(self.checkpoint_blob(), path)
-
-    def load(self, path: str | Path) -> None:
-        """Load a :meth:`save_checkpoint` file (the ``learned2d`` reward's hook)."""
-        self._load_checkpoint(path, check_seed=False)
-
-    def _load_checkpoint(self, path: str | Path, *, check_seed: bool = True) -> None:
-        # lazy: torch is heavy; only code that builds a model imports it
-        from baselines import models
-
-        blob = models.load_checkpoint(path, CHECKPOINT_FORMAT, CHECKPOINT_VERSION, "model",
-                                      "a viewmatch")
-        if check_seed and blob.get("seed") != self.seed:
-            raise ConfigError(f"--checkpoint {path}: trained with seed {blob.get('seed')}; "
-                              f"run with --seeds {blob.get('seed')}")
-        self.seed, self.torch_seed = int(blob["seed"]), int(blob["torch_seed"])
-        self.settings = replace(Settings(), **blob["settings"])
-        net = self._new_net(self.settings)
-        try:
-            net.load_state_dict(blob["model"])
-        except RuntimeError as exc:
-            raise ConfigError(f"--checkpoint {path}: the model does not fit "
-                              f"({str(exc).splitlines()[0]})") from None
-        self.net = net
-        self.trained_on = blob.get("trained_on")
-        self.report = dict(blob.get("training") or {}, checkpoint=str(path))
-        self.checkpoint_meta = {"path": str(path), "budget": blob.get("budget")}
-
-    def save_artifacts(self, out_dir: str | Path, stem: str, record: dict) -> list[Path]:
-        """``models/<stem>/model.pt`` (unless loaded from one) and its model card."""
-        # lazy: torch is heavy; only code that builds a model imports it
-        from baselines import models
-
+    def _card_writer(self):
         # lazy: torch is heavy; only code that builds a model imports it
         from baselines.viewmatch.model_card import write_model_card
 
-        return models.save_artifacts(self, out_dir, stem, record, write_model_card)
+        return write_model_card

@@ -5,21 +5,11 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from baselines.cards import evaluation_section, fmt_num
 from builder.store import atomic_write_text
 
 if TYPE_CHECKING:
     from baselines.viewmatch.baseline import ViewMatch
-
-
-def _fmt(m: dict | None) -> str:
-    if not m or m.get("value") is None:
-        return "–"
-    ci = m.get("ci95")
-    return f"{m['value']:.3f} [{ci[0]:.3f}, {ci[1]:.3f}]" if ci else f"{m['value']:.3f}"
-
-
-def _num(x, digits: int = 4) -> str:
-    return "–" if x is None else f"{x:.{digits}f}"
 
 
 def write_model_card(path: str | Path, model: ViewMatch, record: dict,
@@ -29,10 +19,6 @@ def write_model_card(path: str | Path, model: ViewMatch, record: dict,
     rep = model.report or {}
     cfg = record.get("baseline_config") or model.config()
     trained = model.trained_on or {}
-    ds = record.get("dataset", {})
-    m = record.get("metrics", {})
-    hard = (record.get("hard") or {}).get("metrics", {})
-    abl = (record.get("ablation") or {}).get("shuffled_drawing") or {}
     lines = [
         f"# Model card: {model.name}",
         "",
@@ -60,18 +46,7 @@ def write_model_card(path: str | Path, model: ViewMatch, record: dict,
         f"(fingerprint {(trained.get('dataset') or {}).get('fingerprint')})",
         f"- budget: {record.get('budget')}",
         "",
-        "## Evaluation",
-        "",
-        f"Task `{record.get('task')}` on {ds.get('name')} {ds.get('version')} "
-        f"(fingerprint {ds.get('fingerprint')}):",
-        "",
-        "| metric | value [95% CI] |",
-        "|---|---:|",
-        f"| AUROC | {_fmt(m.get('auroc'))} |",
-        f"| accuracy | {_fmt(m.get('accuracy'))} |",
-        f"| hard-tier AUROC | {_fmt(hard.get('auroc'))} |",
-        f"| shuffled-drawing AUROC | {_fmt(abl.get('auroc'))} |",
-        "",
+        *evaluation_section(record),
         "## Training curves",
         "",
         "| epoch | train loss | train acc. | val loss | val acc. | val AUROC |",
@@ -79,13 +54,14 @@ def write_model_card(path: str | Path, model: ViewMatch, record: dict,
     ]
     for c in (rep.get("curves") or {}).values():
         for i, e in enumerate(c["epoch"]):
-            lines.append(f"| {e} | {_num(c['train_loss'][i])} | {_num(c['train_accuracy'][i], 3)}"
-                         f" | {_num(c['val_loss'][i])} | {_num(c['val_accuracy'][i], 3)} | "
-                         f"{_num(c['val_auroc'][i], 3)} |")
+            lines.append(f"| {e} | {fmt_num(c['train_loss'][i])} | "
+                         f"{fmt_num(c['train_accuracy'][i], 3)} | {fmt_num(c['val_loss'][i])} | "
+                         f"{fmt_num(c['val_accuracy'][i], 3)} | "
+                         f"{fmt_num(c['val_auroc'][i], 3)} |")
         if "val_decision_win_rate" in c:  # loss=listwise: train acc. is decisions won
             lines += ["", "Decisions won on validation (listwise loss; train acc. above is "
                       "the share of training decisions won): " + ", ".join(
-                          _num(v, 3) for v in c["val_decision_win_rate"])]
+                          fmt_num(v, 3) for v in c["val_decision_win_rate"])]
     lines += [
         "",
         "Validation curves score a fixed sample of validation pairs with a coarser azimuth "

@@ -189,3 +189,27 @@ def test_scoring_azimuths_are_multiples_of_the_step():
     assert m.scoring_azimuths(Data(range(90)), "test").tolist() == list(range(0, 90, 10))
     assert m.scoring_azimuths(Data(range(0, 90, 10)), "test").tolist() == list(range(0, 90, 10))
     assert m.scoring_azimuths(Data([45]), "test").tolist() == [45]  # learned2d view="goal"
+
+
+def test_soft_match_is_the_line_measure_for_sure_lines():
+    """match='soft' weighs the measures by the line probabilities: with logits far from 0
+    it gives the measures of the thresholded lines; with doubt it lies between."""
+    from builder import difficulty
+
+    goal_lines = np.zeros((64, 64), bool)
+    goal_lines[20, 10:50] = True
+    goal = difficulty.Drawing(goal_lines, goal_lines)
+    drawn = np.zeros((64, 64), bool)
+    drawn[21, 10:30] = True
+    drawn[40, 10:20] = True
+    hard = LineDraw(budget=SMOKE)
+    soft = LineDraw(budget=SMOKE, options={"match": "soft"})
+    sure = np.where(drawn, 40.0, -40.0).astype(np.float32)
+    np.testing.assert_allclose(soft.measures(sure, goal), hard.measures(sure, goal), atol=1e-6)
+    assert hard.measures(sure, goal) == difficulty.distance_and_recall(drawn, goal)
+    # the stray line made doubtful: it weighs less in the distance
+    doubt = sure.copy()
+    doubt[40, 10:20] = 0.0
+    assert soft.measures(doubt, goal)[0] < hard.measures(sure, goal)[0]
+    with pytest.raises(ConfigError, match="match"):
+        LineDraw(budget=SMOKE, options={"match": "fuzzy"})

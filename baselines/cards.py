@@ -1,0 +1,38 @@
+"""Pieces of the trained baselines' model cards (``README.md`` beside a checkpoint)."""
+
+from __future__ import annotations
+
+
+def fmt_metric(m: dict | None) -> str:
+    """``value [lo, hi]`` of a result metric (``–`` when it has none)."""
+    if not m or m.get("value") is None:
+        return "–"
+    ci = m.get("ci95")
+    return f"{m['value']:.3f} [{ci[0]:.3f}, {ci[1]:.3f}]" if ci else f"{m['value']:.3f}"
+
+
+def fmt_num(x, digits: int = 4) -> str:
+    return "–" if x is None else f"{x:.{digits}f}"
+
+
+def evaluation_section(record: dict) -> list[str]:
+    """The card's "Evaluation" lines: the task, the dataset and the headline metrics of
+    a result record."""
+    ds = record.get("dataset", {})
+    m = record.get("metrics", {})
+    hard = (record.get("hard") or {}).get("metrics", {})
+    abl = (record.get("ablation") or {}).get("shuffled_drawing") or {}
+    return [
+        "## Evaluation",
+        "",
+        f"Task `{record.get('task')}` on {ds.get('name')} {ds.get('version')} "
+        f"(fingerprint {ds.get('fingerprint')}):",
+        "",
+        "| metric | value [95% CI] |",
+        "|---|---:|",
+        f"| AUROC | {fmt_metric(m.get('auroc'))} |",
+        f"| accuracy | {fmt_metric(m.get('accuracy'))} |",
+        f"| hard-tier AUROC | {fmt_metric(hard.get('auroc'))} |",
+        f"| shuffled-drawing AUROC | {fmt_metric(abl.get('auroc'))} |",
+        "",
+    ]
