@@ -65,6 +65,11 @@ class Checkpointed:
         self.seed, self.torch_seed = int(blob["seed"]), int(blob["torch_seed"])
         mine = {k: getattr(self.settings, k) for k in self.scoring_settings
                 if self.opts.get(k) is not None}
+        known = set(self.settings_type.__dataclass_fields__)
+        unknown = sorted(set(blob["settings"]) - known)
+        if unknown:
+            raise ConfigError(f"--checkpoint {path}: settings this code does not know "
+                              f"({', '.join(unknown)}); it was written by another version")
         self.settings = replace(replace(self.settings_type(), **blob["settings"]), **mine)
         net = self._new_net(self.settings)
         try:

@@ -136,6 +136,11 @@ def test_fit_reports_curves_and_predicts_scores(fitted, tmp_path):
     loaded = LineDraw(seed=3, budget=SMOKE)
     loaded.load(path)
     assert loaded.seed == 0 and loaded.settings == m.settings
+    blob = torch.load(path, weights_only=False)
+    blob["settings"]["azimuth_step"] = 10  # a setting of another version
+    torch.save(blob, tmp_path / "other.pt")
+    with pytest.raises(ConfigError, match="settings this code does not know .azimuth_step"):
+        LineDraw(budget=SMOKE).load(tmp_path / "other.pt")
     written = m.save_artifacts(tmp_path / "out", "conformity__linedraw__seed0",
                                {"task": "conformity"})
     card = written[-1].read_text()
