@@ -36,3 +36,21 @@ def evaluation_section(record: dict) -> list[str]:
         f"| shuffled-drawing AUROC | {fmt_metric(abl.get('auroc'))} |",
         "",
     ]
+
+
+def curves_table(curves: dict, columns: list[tuple[str, str, int]]) -> list[str]:
+    """Markdown rows of a training report's per-epoch ``curves`` (``{model: {"epoch":
+    [...], key: [...]}}``): a header of ``epoch`` and each column's title, then one row
+    per epoch of every model; ``columns`` are ``(title, key, digits)``."""
+    out = ["| epoch | " + " | ".join(t for t, _, _ in columns) + " |",
+           "|---:|" + "---:|" * len(columns)]
+    for c in curves.values():
+        for i, e in enumerate(c["epoch"]):
+            out.append(f"| {e} | " + " | ".join(fmt_num(c[k][i], d) for _, k, d in columns)
+                       + " |")
+    return out
+
+
+def header(model) -> list[str]:
+    """The card's title, the baseline's one-line description and the "Model" heading."""
+    return [f"# Model card: {model.name}", "", model.description, "", "## Model", ""]

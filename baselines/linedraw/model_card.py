@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from baselines.cards import evaluation_section, fmt_num
+from baselines.cards import curves_table, evaluation_section, header
 from builder.store import atomic_write_text
 
 if TYPE_CHECKING:
@@ -20,12 +20,7 @@ def write_model_card(path: str | Path, model: LineDraw, record: dict,
     trained = model.trained_on or {}
     tds = trained.get("dataset") or {}
     lines = [
-        f"# Model card: {model.name}",
-        "",
-        model.description,
-        "",
-        "## Model",
-        "",
+        *header(model),
         f"- LineNet, width {s.width}: surfel splats (radius {s.radius} px, 6 channels) in, "
         f"line logits out; a line where the logit exceeds {s.threshold}",
         f"- score: sigmoid of the best, over the split's azimuths at multiples of "
@@ -49,14 +44,10 @@ def write_model_card(path: str | Path, model: LineDraw, record: dict,
         "Line-pixel precision and recall (exact pixels, no tolerance) on a fixed sample of "
         "validation states.",
         "",
-        "| epoch | train loss | val precision | val recall |",
-        "|---:|---:|---:|---:|",
+        *curves_table(rep.get("curves") or {}, [
+            ("train loss", "train_loss", 4), ("val precision", "val_precision", 3),
+            ("val recall", "val_recall", 3)]),
     ]
-    for c in (rep.get("curves") or {}).values():
-        for i, e in enumerate(c["epoch"]):
-            lines.append(f"| {e} | {fmt_num(c['train_loss'][i])} | "
-                         f"{fmt_num(c['val_precision'][i], 3)} | "
-                         f"{fmt_num(c['val_recall'][i], 3)} |")
     lines += [
         "",
         "## Limitations",

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from baselines.cards import evaluation_section, fmt_num
+from baselines.cards import curves_table, evaluation_section, fmt_num, header
 from builder.store import atomic_write_text
 
 if TYPE_CHECKING:
@@ -20,12 +20,7 @@ def write_model_card(path: str | Path, model: ViewMatch, record: dict,
     cfg = record.get("baseline_config") or model.config()
     trained = model.trained_on or {}
     lines = [
-        f"# Model card: {model.name}",
-        "",
-        model.description,
-        "",
-        "## Model",
-        "",
+        *header(model),
         f"- {cfg.get('model')}",
         f"- loss: {cfg.get('loss')}; {cfg.get('optimizer')}, lr {cfg.get('lr')}, "
         f"weight decay {cfg.get('weight_decay')}; {cfg.get('schedule')}",
@@ -49,15 +44,12 @@ def write_model_card(path: str | Path, model: ViewMatch, record: dict,
         *evaluation_section(record),
         "## Training curves",
         "",
-        "| epoch | train loss | train acc. | val loss | val acc. | val AUROC |",
-        "|---:|---:|---:|---:|---:|---:|",
+        *curves_table(rep.get("curves") or {}, [
+            ("train loss", "train_loss", 4), ("train acc.", "train_accuracy", 3),
+            ("val loss", "val_loss", 4), ("val acc.", "val_accuracy", 3),
+            ("val AUROC", "val_auroc", 3)]),
     ]
     for c in (rep.get("curves") or {}).values():
-        for i, e in enumerate(c["epoch"]):
-            lines.append(f"| {e} | {fmt_num(c['train_loss'][i])} | "
-                         f"{fmt_num(c['train_accuracy'][i], 3)} | {fmt_num(c['val_loss'][i])} | "
-                         f"{fmt_num(c['val_accuracy'][i], 3)} | "
-                         f"{fmt_num(c['val_auroc'][i], 3)} |")
         if "val_decision_win_rate" in c:  # loss=listwise: train acc. is decisions won
             lines += ["", "Decisions won on validation (listwise loss; train acc. above is "
                       "the share of training decisions won): " + ", ".join(
