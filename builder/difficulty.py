@@ -94,7 +94,6 @@ def distance_to_lines(lines: np.ndarray) -> np.ndarray:
 
 #: The pixel offsets :func:`distance_to_lines` puts within :data:`TOL_PX` (its 3x3
 #: chamfer metric: 0.955 a step, 1.3693 a diagonal): the L1 ball of radius 2.
-#: Pixels within :data:`TOL_PX` of the centre (a 5x5 disk): the dilation of :func:`near_lines`.
 NEAR_KERNEL = np.array(
     [[0, 0, 1, 0, 0], [0, 1, 1, 1, 0], [1, 1, 1, 1, 1], [0, 1, 1, 1, 0], [0, 0, 1, 0, 0]],
     dtype=np.uint8,
