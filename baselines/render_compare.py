@@ -67,6 +67,13 @@ class UsdScenes:
 
         return usd.read_state_poses(self._layer(self.root / usd_path), prim)
 
+    def renderer(self, state_id: str, row) -> render.LineRenderer:
+        """The dataset renderer posed as one state (``row``: its ``states`` table row)."""
+        prepared, norm = self.parts(row["furniture_id"], row["usd_path"])
+        poses = self.poses(row["usd_path"], row["usd_prim"])
+        return render.LineRenderer.posed(prepared, {k: norm @ p for k, p in poses.items()},
+                                         state_id, merge_faces=difficulty.MERGE_FACES)
+
 
 def best_line_f1(stack_lines: np.ndarray, stack_dist: np.ndarray, drawing: difficulty.Drawing,
                  tol: float = difficulty.TOL_PX) -> float:
@@ -114,12 +121,7 @@ class RenderCompare(Baseline):
         scores = np.empty(len(pairs), np.float64)
         for i in track(range(len(state_ids)), f"render-compare ({pairs.task})", len(state_ids)):
             sid = state_ids[i]
-            row = states.loc[sid]
-            prepared, norm = scenes.parts(row["furniture_id"], row["usd_path"])
-            poses = scenes.poses(row["usd_path"], row["usd_prim"])
-            renderer = render.LineRenderer.posed(
-                prepared, {k: norm @ p for k, p in poses.items()}, sid,
-                merge_faces=difficulty.MERGE_FACES)
+            renderer = scenes.renderer(sid, states.loc[sid])
             lines = np.stack([difficulty.line_mask(renderer.render(c)) for c in cams])
             dist = np.stack([difficulty.distance_to_lines(m) for m in lines])
             for j in np.flatnonzero(inverse == i):

@@ -19,7 +19,7 @@ from benchmark.data import PairSet
 from benchmark.interfaces import Baseline
 from benchmark.progress import track
 from benchmark.registry import get_task, register_baseline
-from builder import camera, difficulty, render
+from builder import camera, difficulty
 from builder.errors import DatasetError
 from builder.geometry import rng_for, stable_seed
 
@@ -206,7 +206,6 @@ class LineDraw(Checkpointed, Baseline):
             Each splat cropped to its covered box (:func:`_cover_box`).
         targets : list of (h, w) bool
             The state's drawing's line pixels in the same box.
-        boxes : (n, 4) int64
         """
         if "usd_path" not in data.states.columns:
             raise DatasetError(f"linedraw: dataset {data.root} has no USD layers to redraw "
@@ -214,7 +213,7 @@ class LineDraw(Checkpointed, Baseline):
         states = data.states.set_index("state_id")
         azimuths = np.asarray(data.azimuths(split), dtype=np.int64)
         scenes = data.memo.setdefault(("render-compare-usd",), UsdScenes(data.root))
-        inputs, targets, boxes = [], [], []
+        inputs, targets = [], []
         for start in range(0, len(state_ids), PREFETCH):
             chunk = state_ids[start:start + PREFETCH]
             pts, nrm = data.clouds(chunk, normals=True)
@@ -226,18 +225,13 @@ class LineDraw(Checkpointed, Baseline):
                     raise DatasetError(f"linedraw: state {sid!r} has no USD layer to redraw")
                 a = int(azimuths[rng_for("linedraw-azimuth", self.seed, sid).integers(
                     len(azimuths))])
-                prepared, norm = scenes.parts(row["furniture_id"], row["usd_path"])
-                poses = scenes.poses(row["usd_path"], row["usd_prim"])
-                renderer = render.LineRenderer.posed(
-                    prepared, {k: norm @ p for k, p in poses.items()}, sid,
-                    merge_faces=difficulty.MERGE_FACES)
-                lines = difficulty.line_mask(renderer.render(camera.Camera(float(a))))
+                lines = difficulty.line_mask(
+                    scenes.renderer(sid, row).render(camera.Camera(float(a))))
                 x = splat(pts[j], nrm[j], a, size=lines.shape[0], radius=self.settings.radius)
                 v0, v1, u0, u1 = _cover_box(x[0] > 0, lines.shape[0])
                 inputs.append(x[:, v0:v1, u0:u1].astype(np.float16))
                 targets.append(lines[v0:v1, u0:u1])
-                boxes.append((v0, v1, u0, u1))
-        return inputs, targets, np.asarray(boxes, dtype=np.int64).reshape(-1, 4)
+        return inputs, targets
 
     def _crop(self, x: np.ndarray, y: np.ndarray, rng: np.random.Generator):
         """A ``crop`` x ``crop`` window of one example centred on a random covered pixel
@@ -299,7 +293,7 @@ class LineDraw(Checkpointed, Baseline):
         train_ids = balanced_states(table, s.states_per_furniture,
                                     rng_for("linedraw-states", self.seed, pairs.task))
         t0 = time.perf_counter()
-        xs, ys, _ = self._examples(data, train_ids, pairs.split, "training")
+        xs, ys = self._examples(data, train_ids, pairs.split, "training")
         val = self._val_examples(pairs)
         prep_s = time.perf_counter() - t0
 
@@ -360,8 +354,7 @@ class LineDraw(Checkpointed, Baseline):
         per = max(1, -(-self.settings.val_states // max(1, table["furniture_id"].nunique())))
         ids = balanced_states(table, per, rng_for("linedraw-val", pairs.task))
         ids = ids[: self.settings.val_states]
-        xs, ys, _ = self._examples(data, ids, val.split, "validation")
-        return xs, ys
+        return self._examples(data, ids, val.split, "validation")
 
     # --------------------------------------------------------------- predicting
     def scoring_azimuths(self, data, split: str) -> np.ndarray:
@@ -379,7 +372,7 @@ class LineDraw(Checkpointed, Baseline):
         points, normals : (n, 3) float32
         """
         if self.net is None:
-            raise RuntimeError(f"{self.name}: lines() before fit()")
+            raise RuntimeError(f"{self.name}: logits() before fit()")
         x = splat(points, normals, azimuth, size=size, radius=self.settings.radius)
         v0, v1, u0, u1 = _cover_box(x[0] > 0, size)
         out = np.full((size, size), -np.inf, np.float32)
@@ -420,13 +413,11 @@ class LineDraw(Checkpointed, Baseline):
             pts, nrm = data.clouds(list(chunk), normals=True)
             for j in track(range(len(chunk)), f"linedraw ({pairs.task})", len(chunk)):
                 rows = np.flatnonzero(inverse == start + j)
+                for v in views[rows]:
+                    if v not in memo:
+                        memo[v] = difficulty.Drawing.of(data.image(v))
+                size = memo[views[rows[0]]].lines.shape[0]
                 for a in azimuths:
-                    size = None
-                    for r in rows:
-                        v = views[r]
-                        if v not in memo:
-                            memo[v] = difficulty.Drawing.of(data.image(v))
-                        size = memo[v].lines.shape[0]
                     logits = self.logits(pts[j], nrm[j], float(a), size)
                     for r in rows:
                         dist, rec = self.measures(logits, memo[views[r]])
