@@ -492,27 +492,33 @@ class Learned2D(RewardProvider):
         frame["state_id"] = list(state_ids)
         return PairSet(self.data, frame, task="assembly", split=self.split)
 
-    def _score_draw(self, states, j: int) -> np.ndarray:
-        """``(len(states),) float64`` scores of draw ``j`` of the states' clouds (draw 0:
-        ``rng_for("learned2d", furniture, state key)``; ``j >= 1``: that key and ``j``)."""
+    def _score_draws(self, states) -> np.ndarray:
+        """``(draws, len(states)) float64`` scores of each draw of the states' clouds
+        (draw 0: ``rng_for("learned2d", furniture, state key)``; ``j >= 1``: that key and
+        ``j``), by one ``predict`` of all draws."""
         f = self.furniture
-        ids = [s.id for s in states]
-        for s in states:
-            key = ("learned2d", f.id, s.key) + ((j,) if j else ())
-            pts, nrm = sample_state(f, s, self.n_points, geometry.rng_for(*key))
-            self.data.put(s.id, pts, nrm)
+        ids = []
+        for j in range(self.draws):
+            for s in states:
+                key = ("learned2d", f.id, s.key) + ((j,) if j else ())
+                pts, nrm = sample_state(f, s, self.n_points, geometry.rng_for(*key))
+                # a draw is a cloud of its own: a baseline that memoizes by state id
+                # (cloud statistics) must not take one draw's for another's
+                sid = s.id if j == 0 else f"{s.id}~draw{j}"
+                self.data.put(sid, pts, nrm)
+                ids.append(sid)
         scores = np.asarray(self.model.predict(self._pairs(ids)), dtype=np.float64).reshape(-1)
         self.data.drop(ids)
         if scores.shape != (len(ids),) or not np.isfinite(scores).all():
             raise ConfigError(f"learned2d: {self.model_name!r} returned bad scores {scores!r}")
-        return scores
+        return scores.reshape(self.draws, len(states))
 
     def _score(self, states):
-        scores = [self._score_draw(states, j) for j in range(self.draws)]
+        scores = self._score_draws(states)
         if self.draws == 1 and self.potential == "score":
             return [(float(v), {"score": float(v)}) for v in scores[0]]
         p = np.clip(scores, self.score_floor, self._score_ceiling)
-        logits = sum(np.log(p) - np.log1p(-p)) / self.draws  # mean, over draws in order
+        logits = (np.log(p) - np.log1p(-p)).sum(axis=0) / self.draws  # mean over draws
         scores = 1.0 / (1.0 + np.exp(-logits))
         extra = {"draws": self.draws} if self.draws > 1 else {}
         if self.potential == "logit":

@@ -172,6 +172,7 @@ class LineDraw(Checkpointed, Baseline):
             self.settings = replace(self.settings, recall_weight=w)
         self.torch_seed = torch_seed_of(self.seed)
         self.net = None
+        self._fused = None  # (net, its scoring copy): see _scoring_net
         self.report: dict | None = None
         self.trained_on: dict | None = None
         self.checkpoint_meta: dict | None = None
@@ -255,14 +256,32 @@ class LineDraw(Checkpointed, Baseline):
             xo[2] *= -1.0
         return xo, yo
 
-    def _logits(self, x: np.ndarray) -> np.ndarray:
-        """``(b, h, w) float32`` line logits of ``(b, 6, h, w)`` surfel images."""
+    def _logits(self, x: np.ndarray, *, scoring: bool = False) -> np.ndarray:
+        """``(b, h, w) float32`` line logits of ``(b, 6, h, w)`` surfel images
+        (``scoring``: by :meth:`_scoring_net`)."""
         # lazy: torch is heavy; only code that builds a model imports it
         import torch
 
         self.net.eval()  # batch norm's running statistics, whoever loaded the net
+        x = torch.from_numpy(np.ascontiguousarray(x, np.float32))
         with torch.no_grad():
-            return self.net(torch.from_numpy(np.ascontiguousarray(x, np.float32))).numpy()[:, 0]
+            if scoring:
+                return self._scoring_net()(x.contiguous(memory_format=torch.channels_last)
+                                           ).numpy()[:, 0]
+            return self.net(x).numpy()[:, 0]
+
+    def _scoring_net(self):
+        """The trained net as scoring runs it: batch norm folded into the convolutions,
+        channels-last memory. About 1.4x faster on a CPU core, logits within ~1e-7 of
+        the net's. Built once per net (the reward scores every new state with it)."""
+        if self._fused is None or self._fused[0] is not self.net:
+            # lazy: torch is heavy; only code that builds a model imports it
+            import torch
+            from torch.fx.experimental.optimization import fuse
+
+            fused = fuse(self.net.eval()).to(memory_format=torch.channels_last)  # a copy
+            self._fused = (self.net, fused)
+        return self._fused[1]
 
     def _line_scores(self, inputs, targets) -> dict:
         """Pixel precision and recall of the predicted lines over examples."""
@@ -376,7 +395,7 @@ class LineDraw(Checkpointed, Baseline):
         x = splat(points, normals, azimuth, size=size, radius=self.settings.radius)
         v0, v1, u0, u1 = _cover_box(x[0] > 0, size)
         out = np.full((size, size), -np.inf, np.float32)
-        out[v0:v1, u0:u1] = self._logits(x[None, :, v0:v1, u0:u1])[0]
+        out[v0:v1, u0:u1] = self._logits(x[None, :, v0:v1, u0:u1], scoring=True)[0]
         return out
 
     def lines(self, points: np.ndarray, normals: np.ndarray, azimuth: float,

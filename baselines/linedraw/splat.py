@@ -28,6 +28,48 @@ _MIN_FACING = 0.2
 _MAX_DEPTH_STEP = 0.05
 
 
+def nearest_per_pixel(pix: np.ndarray, z: np.ndarray, rad: np.ndarray, x: np.ndarray,
+                      y: np.ndarray, n_pixels: int) -> np.ndarray:
+    """The winning disk pixel of each covered pixel.
+
+    Parameters
+    ----------
+    pix : (k,) int64
+        Flat pixel index of each disk pixel, in ``[0, n_pixels)``.
+    z, rad, x, y : (k,) float64
+        Its depth, its distance from its disk's centre, and its point's camera ``x`` and
+        ``y``: the order that decides a pixel (nearest, then ties by the rest).
+
+    Returns
+    -------
+    win : (c,) int64
+        Per covered pixel (ascending), the entry first in ``(z, rad, x, y)``: what
+        ``np.lexsort((y, x, rad, z, pix))`` would put first, at half its cost (one
+        radix sort of the pixel ids and a per-pixel minimum; only exact depth ties,
+        as on one plane, are sorted by the rest).
+    """
+    if not len(pix):
+        return np.zeros(0, np.int64)
+    o = np.argsort(pix.astype(np.uint16 if n_pixels <= 1 << 16 else np.uint32), kind="stable")
+    ps, zs = pix[o], z[o]
+    new = np.r_[True, ps[1:] != ps[:-1]]
+    starts = np.flatnonzero(new)
+    group = np.cumsum(new) - 1
+    cand = zs == np.minimum.reduceat(zs, starts)[group]
+    ci = np.flatnonzero(cand)
+    gi = group[ci]
+    win = ci[np.r_[True, gi[1:] != gi[:-1]]]  # each pixel's first nearest entry
+    tied = np.flatnonzero(np.add.reduceat(cand.astype(np.int64), starts) > 1)
+    if len(tied):
+        sel = ci[np.isin(gi, tied)]
+        e = o[sel]
+        order = np.lexsort((y[e], x[e], rad[e], group[sel]))
+        sel = sel[order]
+        g = group[sel]
+        win[tied] = sel[np.r_[True, g[1:] != g[:-1]]]  # both in ascending pixel order
+    return o[win]
+
+
 @functools.lru_cache(maxsize=64)
 def _offsets(radius: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     r = int(radius)
@@ -85,13 +127,8 @@ def splat(points: np.ndarray, normals: np.ndarray, azimuth: float, *, size: int 
     z = np.clip(np.einsum("ij,ij->i", n, p) / den, p[:, 2] - _MAX_DEPTH_STEP,
                 p[:, 2] + _MAX_DEPTH_STEP)
     pix = v * s + u
-    # by pixel, then nearest; ties (one plane) to the nearest disk centre, then by the
-    # point's position, so the point order does not matter
-    order = np.lexsort((p[:, 1], p[:, 0], rad, z, pix))
-    pix, z, idx, rad = pix[order], z[order], idx[order], rad[order]
-    first = np.ones(len(pix), bool)
-    first[1:] = pix[1:] != pix[:-1]
-    pix, z, idx, rad = pix[first], z[first], idx[first], rad[first]
+    win = nearest_per_pixel(pix, z, rad, p[:, 0], p[:, 1], s * s)
+    pix, z, idx, rad = pix[win], z[win], idx[win], rad[win]
     out = np.zeros((CHANNELS, s * s), np.float32)
     out[0, pix] = 1.0
     out[1, pix] = (z - DISTANCE) / BOUND_RADIUS

@@ -10,7 +10,7 @@ import torch
 from baselines.linedraw import SETTINGS, LineDraw
 from baselines.linedraw.baseline import MARGIN_PX, _cover_box, balanced_states
 from baselines.linedraw.net import LineNet
-from baselines.linedraw.splat import CHANNELS, splat
+from baselines.linedraw.splat import CHANNELS, nearest_per_pixel, splat
 from benchmark.budget import get_budget
 from benchmark.data import BenchmarkData
 from benchmark.registry import get_task
@@ -66,6 +66,20 @@ def test_the_nearer_face_wins():
     np.testing.assert_allclose(img[1][cover], near[1][cover], atol=1e-6)
 
 
+@pytest.mark.parametrize("n_pixels", [64 * 64, 1 << 17])
+def test_nearest_per_pixel_is_the_lexsort_winner(n_pixels):
+    rng = np.random.default_rng(3)
+    k = 5000
+    pix = rng.integers(0, min(n_pixels, 900), k)  # ~5 entries a pixel
+    z = rng.integers(0, 4, k) / 4.0  # coarse: many exact depth ties
+    rad = rng.integers(0, 3, k) / 3.0  # ties in the radius too, then by position
+    x, y = rng.integers(0, 3, k) / 3.0, rng.random(k)
+    order = np.lexsort((y, x, rad, z, pix))
+    first = np.r_[True, pix[order][1:] != pix[order][:-1]]
+    np.testing.assert_array_equal(nearest_per_pixel(pix, z, rad, x, y, n_pixels), order[first])
+    assert nearest_per_pixel(pix[:0], z[:0], rad[:0], x[:0], y[:0], n_pixels).shape == (0,)
+
+
 def test_cover_box_keeps_the_margin_and_the_grid():
     cover = np.zeros((256, 256), bool)
     cover[100:121, 60:67] = True
@@ -94,6 +108,25 @@ def test_a_crop_with_the_margin_gives_the_full_image_logits():
     inner = (slice(vv.min(), vv.max() + 1), slice(uu.min(), uu.max() + 1))
     got = crop[inner[0].start - v0:inner[0].stop - v0, inner[1].start - u0:inner[1].stop - u0]
     np.testing.assert_allclose(got, full[inner], atol=1e-5)
+
+
+def test_scoring_runs_the_folded_net_with_the_nets_logits():
+    """Scoring folds batch norm into the convolutions: the same logits as the net in
+    eval mode, and a new net (a load, a fit) gets a new folded copy."""
+    m = LineDraw(seed=0, budget=SMOKE)
+    torch.manual_seed(0)
+    m.net = LineNet(8)
+    for bn in (mod for mod in m.net.modules() if isinstance(mod, torch.nn.BatchNorm2d)):
+        bn.running_mean.uniform_(-0.5, 0.5)  # statistics a trained net would have
+        bn.running_var.uniform_(0.5, 2.0)
+    pts, nrm = _square(2000)
+    x = splat(pts, nrm, 0.0)[None, :, 64:192, 64:192]
+    np.testing.assert_allclose(m._logits(x, scoring=True), m._logits(x), atol=1e-5)
+    assert m._scoring_net() is m._scoring_net()
+    first = m._scoring_net()
+    m.net = LineNet(8)
+    assert m._scoring_net() is not first
+    np.testing.assert_allclose(m._logits(x, scoring=True), m._logits(x), atol=1e-5)
 
 
 # ------------------------------------------------------------------- the model

@@ -158,6 +158,37 @@ def test_learned2d_draws_average_the_logits_of_several_clouds(table):
             Learned2D(table, goal=env.goal, model="silhouette", draws=bad)
 
 
+def test_learned2d_draws_are_clouds_of_their_own_to_a_memoizing_model(table):
+    """Baselines memoize a cloud's features by state id (silhouette's masks, the
+    bias probe's statistics): each draw is scored under an id of its own, so draw 1 is
+    not draw 0's features again."""
+    from benchmark.rewards import Learned2D
+
+    env = AssembleEnv(table, observe=("graph",))
+    env.reset(seed=0)
+    states = [s for s in env.successors(env.valid_actions()[:6])]
+
+    class Memoizing:  # as silhouette: a state id's features are computed once
+        def predict(self, pairs):
+            memo = pairs.data.memo.setdefault("mean-x", {})
+            ids = list(pairs.frame["state_id"])
+            todo = [s for s in ids if s not in memo]
+            if todo:
+                for s, p in zip(todo, pairs.data.clouds(todo)[0], strict=True):
+                    memo[s] = float(p[:, 0].mean())
+            return 1 / (1 + np.exp(-50 * np.array([memo[s] for s in ids])))
+
+    three = Learned2D(table, goal=env.goal, model="silhouette", draws=3)
+    one = Learned2D(table, goal=env.goal, model="silhouette")
+    three.model, one.model = Memoizing(), Memoizing()
+    per_draw = three._score_draws(states)
+    assert per_draw.shape == (3, len(states))
+    assert not np.array_equal(per_draw[0], per_draw[1])
+    assert not np.array_equal(per_draw[1], per_draw[2])
+    np.testing.assert_array_equal(per_draw[0], [v for v, _ in one.scores(states)])
+    three.scores(states)  # a second call scores the same clouds alike
+    np.testing.assert_array_equal(three._score_draws(states), per_draw)
+
 def test_learned2d_logit_potential_keeps_the_ranking_and_spreads_saturated_scores(table):
     """``potential="logit"``: phi is the logit of the score (of the mean logit over draws),
     so states rank as under the score, and scores that differ by 1e-4 near 1 differ by
