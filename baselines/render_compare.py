@@ -117,14 +117,14 @@ class RenderCompare(Baseline):
         states = data.states.set_index("state_id")
         frame = pairs.frame
         view_ids = frame["view_id"].to_numpy()
-        state_ids, inverse = np.unique(frame["state_id"].to_numpy(str), return_inverse=True)
+        state_ids, rows = pairs.rows_by_state()
         scores = np.empty(len(pairs), np.float64)
         for i in track(range(len(state_ids)), f"render-compare ({pairs.task})", len(state_ids)):
             sid = state_ids[i]
             renderer = scenes.renderer(sid, states.loc[sid])
             lines = np.stack([difficulty.line_mask(renderer.render(c)) for c in cams])
             dist = np.stack([difficulty.distance_to_lines(m) for m in lines])
-            for j in np.flatnonzero(inverse == i):
+            for j in rows[i]:
                 v = view_ids[j]
                 if v not in dmemo:
                     dmemo[v] = difficulty.Drawing.of(data.image(v))

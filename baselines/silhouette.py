@@ -171,9 +171,7 @@ class Silhouette(Baseline):
         for v in dict.fromkeys(view_ids):
             if v not in dmemo:
                 dmemo[v] = pack(drawing_mask(data.image(v)))
-        state_ids, inverse = np.unique(frame["state_id"].to_numpy(str), return_inverse=True)
-        order = np.argsort(inverse, kind="stable")
-        bounds = np.searchsorted(inverse[order], np.arange(len(state_ids) + 1))
+        state_ids, rows_of = pairs.rows_by_state()
         todo = [s for s in state_ids if cmemo.get(s) is None]
         pts, _ = data.clouds(todo) if todo else (None, None)
         fresh = dict(zip(todo, range(len(todo)), strict=True))
@@ -185,7 +183,7 @@ class Silhouette(Baseline):
                 if bits is None:
                     bits = pack(renderer.masks(pts[fresh[s]]))
                     cmemo.put(s, bits)
-                rows = order[bounds[i] : bounds[i + 1]]
+                rows = rows_of[i]
                 scores[rows] = best_iou(bits, np.stack([dmemo[v] for v in view_ids[rows]]))
         return scores
 

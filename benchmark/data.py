@@ -151,6 +151,21 @@ class PairSet:
         pts, nrm = self.data.clouds(state_ids, normals=normals)
         return state_ids.astype(object), pts, nrm, inverse.astype(np.int64)
 
+    def rows_by_state(self) -> tuple[np.ndarray, list[np.ndarray]]:
+        """The pairs grouped by their cloud (a baseline that works a state at a time).
+
+        Returns
+        -------
+        state_ids : (m,) str
+            Distinct state ids, sorted.
+        rows : list of m (k_i,) int64
+            Positions of each state's pairs, ascending.
+        """
+        state_ids, inverse = np.unique(self.frame["state_id"].to_numpy(str), return_inverse=True)
+        order = np.argsort(inverse, kind="stable")
+        bounds = np.searchsorted(inverse[order], np.arange(len(state_ids) + 1))
+        return state_ids, [order[bounds[i]:bounds[i + 1]] for i in range(len(state_ids))]
+
     def __getitem__(self, i: int) -> Sample:
         row = self.frame.iloc[int(i)].to_dict()
         pts, nrm = self.data.clouds([row["state_id"]], normals=True)

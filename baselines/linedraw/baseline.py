@@ -423,7 +423,7 @@ class LineDraw(Checkpointed, Baseline):
         azimuths = self.scoring_azimuths(data, pairs.split)
         frame = pairs.frame
         views = frame["view_id"].to_numpy()
-        state_ids, inverse = np.unique(frame["state_id"].to_numpy(str), return_inverse=True)
+        state_ids, rows_of = pairs.rows_by_state()
         memo = data.memo.setdefault(("linedraw-drawing",), {})
         w = self.settings.recall_weight
         best = np.full(len(pairs), -np.inf)
@@ -431,7 +431,7 @@ class LineDraw(Checkpointed, Baseline):
             chunk = state_ids[start:start + PREFETCH]
             pts, nrm = data.clouds(list(chunk), normals=True)
             for j in track(range(len(chunk)), f"linedraw ({pairs.task})", len(chunk)):
-                rows = np.flatnonzero(inverse == start + j)
+                rows = rows_of[start + j]
                 for v in views[rows]:
                     if v not in memo:
                         memo[v] = difficulty.Drawing.of(data.image(v))

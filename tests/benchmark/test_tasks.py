@@ -163,6 +163,16 @@ def test_samples_and_clouds(synthetic_data, synthetic_root, monkeypatch):
     assert np.array_equal(ps[7].points, s.points)
 
 
+def test_rows_by_state_group_every_pair_under_its_cloud(synthetic_data):
+    ps = get_task("conformity").pairs(synthetic_data, "test")
+    state_ids, rows = ps.rows_by_state()
+    sid = ps.frame["state_id"].to_numpy(str)
+    assert list(state_ids) == sorted(set(sid)) and len(rows) == len(state_ids)
+    assert sorted(np.concatenate(rows).tolist()) == list(range(len(ps)))
+    for s, r in zip(state_ids, rows, strict=True):
+        np.testing.assert_array_equal(r, np.flatnonzero(sid == s))  # ascending, all of s
+
+
 def test_hard_mask_adds_positives():
     f = pd.DataFrame({"label": [1, 1, 0, 0], "hard": [False, False, True, False]})
     assert hard_mask(f).tolist() == [True, True, True, False]
