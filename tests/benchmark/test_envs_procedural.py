@@ -189,6 +189,7 @@ def test_learned2d_draws_are_clouds_of_their_own_to_a_memoizing_model(table):
     three.scores(states)  # a second call scores the same clouds alike
     np.testing.assert_array_equal(three._score_draws(states), per_draw)
 
+
 def test_learned2d_logit_potential_keeps_the_ranking_and_spreads_saturated_scores(table):
     """``potential="logit"``: phi is the logit of the score (of the mean logit over draws),
     so states rank as under the score, and scores that differ by 1e-4 near 1 differ by
