@@ -12,7 +12,8 @@ the drawing is constant, and the graph holds every placed part's pose.
 
 Like AssembleRL it trains on the furniture it is evaluated on (the action list is the
 furniture's own). Training steps per budget: :data:`TIMESTEPS` (option ``timesteps``
-overrides it, option ``ent_coef`` the entropy bonus); evaluation is deterministic (the
+overrides it, option ``ent_coef`` the entropy bonus, option ``gamma`` the discount);
+evaluation is deterministic (the
 most likely valid action). Training shows SB3's progress bar (tqdm + rich); the trained
 policy is saved with ``model.save`` (:meth:`_PPO.save`, the harness
 writes ``<results>/models/<task>__<policy>__seed<k>/<furniture>.zip``) and reloaded
@@ -67,7 +68,9 @@ class _PPO(Policy):
                              "load instead of training",
                "timesteps": "environment steps of training (default: the budget's, "
                             "TIMESTEPS)",
-               "ent_coef": "entropy bonus coefficient (default 0.01)"}
+               "ent_coef": "entropy bonus coefficient (default 0.01)",
+               "gamma": "discount factor in [0, 1] (default 0.99; 0: each step's reward "
+                        "alone, as greedy ranks attaches)"}
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -75,6 +78,12 @@ class _PPO(Policy):
         ent = self.check_float_option("ent_coef")
         if ent is not None:
             self.ent_coef = ent  # the instance's, over the class default
+        gamma = self.check_float_option("gamma")
+        if gamma is not None and gamma > 1.0:
+            raise ConfigError(f"{self.name}: gamma={self.opts['gamma']!r}: expected a number "
+                              "in [0, 1]")
+        if gamma is not None:
+            self.gamma = gamma
 
     @property
     def timesteps(self) -> int:

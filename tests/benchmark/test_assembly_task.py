@@ -203,19 +203,21 @@ def test_ppo_checkpoint_folder_without_the_furniture_is_refused(tmp_path, capsys
     assert "no chair_bernhard_0146.zip" in err and str(missing) in err
 
 
-def test_ppo_options_set_training_steps_and_entropy(tmp_path, capsys):
+def test_ppo_options_set_training_steps_entropy_and_discount(tmp_path, capsys):
     pytest.importorskip("sb3_contrib")
     out = tmp_path / "r"
     code = main(["evaluate", "--tasks", "assembly-thesis", "--baselines", "ppo-oracle3d",
                  "--budget", "smoke", "--device", "cpu", "--assets", str(ASSETS),
                  "--furniture", "chair_bernhard_0146", "--episodes", "1", "--results", str(out),
-                 "--option", "timesteps=256", "--option", "ent_coef=0.05"])
+                 "--option", "timesteps=256", "--option", "ent_coef=0.05",
+                 "--option", "gamma=0.5"])
     assert code == 0
     (rec,) = load_results(out)
     cfg = rec["baseline_config"]["per_furniture"]["chair_bernhard_0146"]
     assert cfg["training"]["timesteps"] == 256 and cfg["timesteps"] == 256
-    assert cfg["ent_coef"] == 0.05
-    for bad in ("timesteps=0", "timesteps=1e4", "ent_coef=-1", "ent_coef=nan", "ent_coef=x"):
+    assert cfg["ent_coef"] == 0.05 and cfg["gamma"] == 0.5
+    for bad in ("timesteps=0", "timesteps=1e4", "ent_coef=-1", "ent_coef=nan", "ent_coef=x",
+                "gamma=1.5", "gamma=-0.1"):
         code = main(["evaluate", "--tasks", "assembly-thesis", "--baselines", "ppo-oracle3d",
                      "--budget", "smoke", "--device", "cpu", "--assets", str(ASSETS),
                      "--furniture", "chair_bernhard_0146", "--episodes", "1",
