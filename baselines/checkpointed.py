@@ -13,7 +13,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import ClassVar
 
-from builder.errors import ConfigError
+from builder.errors import ConfigError, SeedMismatchError
 
 
 class Checkpointed:
@@ -60,8 +60,7 @@ class Checkpointed:
         blob = models.load_checkpoint(path, self.checkpoint_format, self.checkpoint_version,
                                       "model", f"a {self.name}")
         if check_seed and blob.get("seed") != self.seed:
-            raise ConfigError(f"--checkpoint {path}: trained with seed {blob.get('seed')}; "
-                              f"run with --seeds {blob.get('seed')}")
+            raise SeedMismatchError(path, blob.get("seed"))
         self.seed, self.torch_seed = int(blob["seed"]), int(blob["torch_seed"])
         mine = {k: getattr(self.settings, k) for k in self.scoring_settings
                 if self.opts.get(k) is not None}

@@ -82,7 +82,7 @@ from benchmark.registry import get_baseline
 from builder import difficulty, geometry, sample
 from builder.camera import view_azimuths
 from builder.difficulty import TOL_PX
-from builder.errors import ConfigError, UnknownNameError
+from builder.errors import ConfigError, SeedMismatchError, UnknownNameError
 from builder.pointcloud import sample_state
 from builder.render import render_furniture
 
@@ -457,7 +457,14 @@ class Learned2D(RewardProvider):
             # the baselines' convention: fit() with a checkpoint option loads it, no training
             self.model = cls(seed=seed, device=device,
                              options={**extra, "checkpoint": str(checkpoint)})
-            self.model.fit(self._pairs([]))
+            try:
+                self.model.fit(self._pairs([]))
+            except SeedMismatchError as e:
+                # the model's own message names --seeds; a reward's seed is --reward-seed
+                raise ConfigError(
+                    f"--reward-checkpoint {checkpoint}: trained with seed {e.trained_seed}; "
+                    f"pass --reward-seed {e.trained_seed} (the reward's seed, by default "
+                    f"each run's --seeds value)") from None
         elif checkpoint is not None and hasattr(cls, "load"):
             self.model = cls(seed=seed, device=device, options=extra or None)
             self.model.load(checkpoint)

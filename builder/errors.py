@@ -47,6 +47,19 @@ class ConfigError(Assembly2DError):
     """A version, profile, option or output folder is not acceptable."""
 
 
+class SeedMismatchError(ConfigError):
+    """A checkpoint was trained with another seed than the run asks for.
+
+    ``path`` and ``trained_seed`` let a caller that passed the checkpoint under another
+    flag (the ``learned2d`` reward's ``--reward-checkpoint``) name its own fix.
+    """
+
+    def __init__(self, path, trained_seed):
+        self.path, self.trained_seed = str(path), trained_seed
+        super().__init__(f"--checkpoint {path}: trained with seed {trained_seed}; "
+                         f"run with --seeds {trained_seed}")
+
+
 class DatasetError(Assembly2DError):
     """A built dataset is missing, incomplete or corrupted."""
 

@@ -38,7 +38,7 @@ from benchmark.data import BenchmarkData, PairSet
 from benchmark.interfaces import Baseline
 from benchmark.registry import get_task, register_baseline
 from benchmark.runner import cap_pairs
-from builder.errors import ConfigError, DatasetError
+from builder.errors import ConfigError, DatasetError, SeedMismatchError
 from builder.geometry import rng_for
 
 
@@ -388,8 +388,7 @@ class AssembleRL2D(Baseline):
                 f"--checkpoint {path}: trained as {blob.get('baseline')!r}, not {self.name!r} "
                 f"(pass --baselines {blob.get('baseline')})")
         if check_seed and blob.get("seed") != self.seed:
-            raise ConfigError(f"--checkpoint {path}: trained with seed {blob.get('seed')}; "
-                              f"run with --seeds {blob.get('seed')}")
+            raise SeedMismatchError(path, blob.get("seed"))
         self.seed, self.torch_seed = int(blob["seed"]), int(blob["torch_seed"])
         st = dict(blob["settings"])
         st["pointnet2_ratios"] = tuple(st["pointnet2_ratios"])

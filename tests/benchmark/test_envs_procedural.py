@@ -283,7 +283,8 @@ def test_reward_seed_runs_one_checkpoint_under_policies_of_other_seeds(synthetic
            "--reward-model", "viewmatch", "--reward-points", "256", "--results",
            str(tmp_path / "runs")]
     assert main([*run, "--seeds", "1", "--reward-checkpoint", ckpt]) == 2
-    assert "trained with seed 0" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert f"--reward-checkpoint {ckpt}: trained with seed 0; pass --reward-seed 0" in err
     assert main([*run, "--seeds", "1", "--reward-seed", "0"]) == 2  # no checkpoint
     assert "--reward-seed is the seed of a --reward-checkpoint" in capsys.readouterr().err
     assert main([*run, "--seeds", "1,2", "--reward-checkpoint", ckpt, "--reward-seed", "0"]) == 0
