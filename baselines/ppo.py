@@ -14,7 +14,9 @@ Like AssembleRL it trains on the furniture it is evaluated on (the action list i
 furniture's own). Training steps per budget: :data:`TIMESTEPS` (option ``timesteps``
 overrides it, option ``ent_coef`` the entropy bonus, option ``gamma`` the discount);
 evaluation is deterministic (the
-most likely valid action). Training shows SB3's progress bar (tqdm + rich); the trained
+most likely valid action). Training shows SB3's progress bar (tqdm + rich) on a terminal,
+and logs a line at every tenth of the steps when standard error is not one (a log
+file: the bar draws nothing there); the trained
 policy is saved with ``model.save`` (:meth:`_PPO.save`, the harness
 writes ``<results>/models/<task>__<policy>__seed<k>/<furniture>.zip``) and reloaded
 instead of training with ``--checkpoint`` (:meth:`_PPO.load`, ``MaskablePPO.load``).
@@ -22,7 +24,9 @@ instead of training with ``--checkpoint`` (:meth:`_PPO.load`, ``MaskablePPO.load
 
 from __future__ import annotations
 
+import logging
 import os
+import sys
 import tempfile
 import time
 import warnings
@@ -33,6 +37,8 @@ import numpy as np
 from benchmark.interfaces import Policy
 from benchmark.registry import register_baseline
 from builder.errors import ConfigError, MissingDependencyError
+
+log = logging.getLogger(__name__)
 
 #: Environment steps of training per budget.
 TIMESTEPS = {"smoke": 1_024, "cpu": 30_000, "full": 300_000}
@@ -116,8 +122,15 @@ class _PPO(Policy):
         env = make_env()
         vec = DummyVecEnv([lambda: Monitor(env)])
         outcomes: list[tuple[bool, int]] = []
+        name, fid = self.name, getattr(env.unwrapped, "furniture", None)
+        fid = getattr(fid, "id", "?")
+        # the bar draws nothing off a terminal: a log file gets a line a tenth of the steps
+        log_lines = not (self.progress_bar and sys.stderr.isatty())
+        t0 = time.perf_counter()
 
         class Outcomes(BaseCallback):
+            next_tenth = 1
+
             def _on_step(self) -> bool:
                 for done, info in zip(self.locals["dones"], self.locals["infos"], strict=True):
                     if done:
@@ -125,9 +138,19 @@ class _PPO(Policy):
                                          int(info.get("correct_connections", 0))))
                 return True
 
+            def _on_rollout_end(self) -> None:
+                if not log_lines or self.num_timesteps < self.next_tenth * steps / 10:
+                    return
+                while self.next_tenth * steps / 10 <= self.num_timesteps:
+                    self.next_tenth += 1
+                last = outcomes[-100:]
+                rate = f"{np.mean([s for s, _ in last]):.2f}" if last else "-"
+                log.info("  %s on %s: %d/%d steps, %d episodes, success over the last 100 "
+                         "%s, %.0f s", name, fid, self.num_timesteps, steps, len(outcomes),
+                         rate, time.perf_counter() - t0)
+
         threads = torch.get_num_threads()
         torch.set_num_threads(1)  # tiny networks: more threads only contend (2 shared cores)
-        t0 = time.perf_counter()
         try:
             self.model = sb3c.MaskablePPO(
                 "MultiInputPolicy", vec, seed=self.seed, device=self.device, verbose=0,

@@ -212,6 +212,9 @@ def test_ppo_options_set_training_steps_entropy_and_discount(tmp_path, capsys):
                  "--option", "timesteps=256", "--option", "ent_coef=0.05",
                  "--option", "gamma=0.5"])
     assert code == 0
+    # off a terminal (as here) training logs its progress: one rollout of 512 steps
+    err = capsys.readouterr().err
+    assert "ppo-oracle3d on chair_bernhard_0146: 512/256 steps, " in err, err
     (rec,) = load_results(out)
     cfg = rec["baseline_config"]["per_furniture"]["chair_bernhard_0146"]
     assert cfg["training"]["timesteps"] == 256 and cfg["timesteps"] == 256
