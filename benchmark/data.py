@@ -96,6 +96,28 @@ class BenchmarkData(DatasetReader):
         self.memo: dict = {}
 
 
+def group_order(inverse: np.ndarray, n_groups: int) -> tuple[np.ndarray, np.ndarray]:
+    """Positions sorted by their group, and where each group's run starts.
+
+    Parameters
+    ----------
+    inverse : (n,) int
+        Each position's group, in ``[0, n_groups)`` (``np.unique(..., return_inverse=True)``).
+    n_groups : int
+
+    Returns
+    -------
+    order : (n,) int64
+        The positions, stably sorted by group (ascending within a group).
+    bounds : (n_groups + 1,) int64
+        Group ``g``'s positions are ``order[bounds[g]:bounds[g + 1]]``; a run of groups
+        ``g0 .. g1 - 1`` is ``order[bounds[g0]:bounds[g1]]``.
+    """
+    inverse = np.asarray(inverse, np.int64)
+    order = np.argsort(inverse, kind="stable")
+    return order, np.searchsorted(inverse[order], np.arange(n_groups + 1)).astype(np.int64)
+
+
 class PairSet:
     """A task's pairs on one split, sorted by ``pair_id``.
 
@@ -162,8 +184,7 @@ class PairSet:
             Positions of each state's pairs, ascending.
         """
         state_ids, inverse = np.unique(self.frame["state_id"].to_numpy(str), return_inverse=True)
-        order = np.argsort(inverse, kind="stable")
-        bounds = np.searchsorted(inverse[order], np.arange(len(state_ids) + 1))
+        order, bounds = group_order(inverse, len(state_ids))
         return state_ids, [order[bounds[i]:bounds[i + 1]] for i in range(len(state_ids))]
 
     def __getitem__(self, i: int) -> Sample:

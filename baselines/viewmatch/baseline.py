@@ -24,7 +24,7 @@ from baselines.viewmatch.ranking import (
     epoch_batches,
     listwise_loss,
 )
-from benchmark.data import PairSet
+from benchmark.data import PairSet, group_order
 from benchmark.decision_ranks import win_rate as decision_win_rate
 from benchmark.interfaces import Baseline
 from benchmark.progress import track
@@ -466,8 +466,7 @@ class ViewMatch(Checkpointed, Baseline):
         a = len(azim)
         out = np.empty((len(pairs), a) if per_azimuth else len(pairs), np.float64)
         chunk = max(1, 256 // a)  # states per splat batch
-        order = np.argsort(state_index, kind="stable")
-        bounds = np.searchsorted(state_index[order], np.arange(len(state_ids) + 1))
+        order, bounds = group_order(state_index, len(state_ids))
         splat = self.splatter()
         with torch.no_grad():
             dmaps = torch.cat([net.drawing(torch.from_numpy(

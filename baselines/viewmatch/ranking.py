@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from benchmark.data import group_order
 from benchmark.tasks import decision_of
 from builder.errors import ConfigError, DatasetError
 
@@ -117,8 +118,7 @@ def decision_members(frame, name: str = "viewmatch") -> tuple[list, np.ndarray]:
     if not len(keep):
         raise ConfigError(f"{name}: loss=listwise: no decision with both a right and a "
                           "wrong pair among the training pairs")
-    order = np.argsort(inverse, kind="stable")
-    bounds = np.searchsorted(inverse[order], np.arange(len(keys) + 1))
+    order, bounds = group_order(inverse, len(keys))
     decisions = [order[bounds[g] : bounds[g + 1]] for g in keep]
     local = np.full(len(frame), -1, np.int64)
     for j, idx in enumerate(decisions):

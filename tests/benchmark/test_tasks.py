@@ -173,6 +173,17 @@ def test_rows_by_state_group_every_pair_under_its_cloud(synthetic_data):
         np.testing.assert_array_equal(r, np.flatnonzero(sid == s))  # ascending, all of s
 
 
+def test_group_order_runs_each_group_in_position_order():
+    from benchmark.data import group_order
+
+    inverse = np.array([2, 0, 2, 3, 0, 2])  # group 1 has no position
+    order, bounds = group_order(inverse, 4)
+    assert bounds.tolist() == [0, 2, 2, 5, 6]
+    groups = [order[bounds[g]:bounds[g + 1]].tolist() for g in range(4)]
+    assert groups == [[1, 4], [], [0, 2, 5], [3]]
+    assert order[bounds[2]:bounds[4]].tolist() == [0, 2, 5, 3]  # a run of groups
+
+
 def test_hard_mask_adds_positives():
     f = pd.DataFrame({"label": [1, 1, 0, 0], "hard": [False, False, True, False]})
     assert hard_mask(f).tolist() == [True, True, True, False]
