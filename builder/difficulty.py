@@ -198,16 +198,18 @@ def distance_and_recall(lines: np.ndarray, goal: Drawing,
     -------
     distance : float
         Mean distance (px) from the lines' pixels to the goal's nearest line pixel; 0.0
-        when there are no lines.
+        when there are no lines, ``inf`` when there are and the goal has none (there is
+        no line to be near: the transform would give float32's largest value, whose
+        mean overflows).
     recall : float
         Share of the goal's line pixels within ``tol`` px of the lines; 0.0 when the
         goal has none.
     """
-    d = goal.dist[lines]
-    distance = float(d.mean()) if d.size else 0.0
     n = int(np.count_nonzero(goal.lines))
     if not n:
-        return distance, 0.0
+        return (float("inf") if np.any(lines) else 0.0), 0.0
+    d = goal.dist[lines]
+    distance = float(d.mean()) if d.size else 0.0
     near = near_lines(lines) if tol == TOL_PX else distance_to_lines(lines) <= tol
     # counts over counts, as line_f1_masks takes its recall
     return distance, np.count_nonzero(near & goal.lines) / n

@@ -376,4 +376,5 @@ def test_distance_and_recall_hand_counted():
     d1, r1 = distance_and_recall(drawn, goal, tol=1.0)
     assert r1 == pytest.approx(11 / 20) and d1 == d
     empty = Drawing(np.zeros_like(drawn), np.zeros_like(drawn))
-    assert distance_and_recall(drawn, empty)[1] == 0.0
+    assert distance_and_recall(drawn, empty) == (float("inf"), 0.0)
+    assert distance_and_recall(np.zeros_like(drawn), empty) == (0.0, 0.0)
