@@ -4,7 +4,8 @@ Expected errors (:class:`builder.errors.Assembly2DError`) print one line and exi
 non-zero; anything else is a bug and keeps its traceback.
 
 Over 600 lines because the subcommands share their option helpers (the ``learned2d``
-reward's options serve ``evaluate``, ``bench-env`` and ``rank-decisions``); the work
+reward's options serve ``evaluate``, ``bench-env``, ``rank-decisions`` and
+``rank-finals``); the work
 itself lives in the modules each command imports lazily.
 """
 
@@ -31,6 +32,8 @@ EXAMPLES = """
   python -m benchmark list                                    # tasks, baselines, options
   python -m benchmark rank-decisions --reward learned2d --furniture chair_ivar_0668
                                               # where a reward ranks a wrong attach first
+  python -m benchmark rank-finals --reward learned2d --furniture chair_ivar_0668
+                                              # complete states it ranks above the right one
   python -m benchmark -q evaluate --budget smoke              # warnings and tables only
 """
 
@@ -457,12 +460,14 @@ def _learned2d_kwargs(args) -> dict:
     return kw
 
 
-def _add_env_args(p, *, episodes: int, episodes_help: str) -> None:
-    """The options of the commands that run :class:`benchmark.envs.AssembleEnv` directly."""
+def _add_env_args(p, *, episodes: int | None, episodes_help: str = "") -> None:
+    """The options of the commands that run :class:`benchmark.envs.AssembleEnv` directly
+    (``episodes=None``: a command without ``--episodes``)."""
     p.add_argument("--furniture", metavar="IDS", default=None,
                    help="comma-separated ids (default: the 16 version-1 furniture)")
-    p.add_argument("--episodes", type=cliargs.int_range(1, 100_000), default=episodes,
-                   help=episodes_help)
+    if episodes is not None:
+        p.add_argument("--episodes", type=cliargs.int_range(1, 100_000), default=episodes,
+                       help=episodes_help)
     p.add_argument("--reward", choices=["oracle3d", "learned2d", "redraw2d"], default="oracle3d",
                    help="redraw2d: a privileged 2D reference (draws the state's meshes)")
     _add_learned2d_args(p, checkpoint_help="trained weights of a --reward-model that trains",
@@ -575,6 +580,45 @@ def _cmd_rank_decisions(args) -> int:
             row(fid, r)
     if figures["all"]["decisions"]:
         row("all", figures["all"], style="bold")
+    return _print_table(table, figures, as_json=args.json, width=160)
+
+
+def _cmd_rank_finals(args) -> int:
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
+    from rich.console import Console
+
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
+    from rich.table import Table
+
+    # lazy: a subcommand's own dependencies: keeps the CLI's start-up and --help fast
+    from benchmark.decision_ranks import rank_finals
+
+    reward_kwargs, what = _env_reward(args)  # its refusals before the meshes load
+    furniture = _env_furniture(args)
+    console = Console(stderr=True)
+    with console.status("completing wrong assemblies") as status:
+        figures = rank_finals(furniture, wrong_per_step=args.wrong_per_step,
+                              reward=args.reward, n_points=args.n_points,
+                              reward_kwargs=reward_kwargs,
+                              progress=lambda fid: status.update(f"done {fid}"))
+    table = Table(title=f"The right complete state ranked by {what} among complete states "
+                        f"one wrong attach away ({args.wrong_per_step} wrong attaches a step)")
+    for col in ("furniture", "parts", "finals", "at or above", "rank of right",
+                "margin", "wrong conn."):
+        table.add_column(col, justify="left" if col == "furniture" else "right")
+
+    def cell(v, fmt="{:.3f}"):
+        return "" if v is None else fmt.format(v)
+
+    for fid, r in figures["per_furniture"].items():
+        table.add_row(fid, str(r["parts"]), str(r["finals"]), cell(r["above"]),
+                      cell(r["rank"], "{}"), cell(r["margin"], "{:.3g}"),
+                      cell(r["median_wrong"], "{:g}"))
+    a = figures["all"]
+    if a["furniture"]:
+        table.add_row(f"all ({a['furniture']}; right first in {a['first']:.2f})", "", "",
+                      cell(a["mean_above"]), "", cell(a["median_margin"], "{:.3g}"), "",
+                      style="bold")
     return _print_table(table, figures, as_json=args.json, width=160)
 
 
@@ -726,6 +770,15 @@ def parser() -> argparse.ArgumentParser:
     _add_env_args(p, episodes=5,
                   episodes_help="correct assemblies walked per furniture (default 5)")
     p.set_defaults(func=_cmd_rank_decisions)
+
+    p = sub.add_parser("rank-finals",
+                       help="how a reward ranks the right complete state among complete "
+                            "states one wrong attach away (what PPO's return ranks)")
+    _add_env_args(p, episodes=None)
+    p.add_argument("--wrong-per-step", type=cliargs.int_range(1, 10_000), default=12,
+                   metavar="K", help="wrong attaches tried per step of the correct walk "
+                                     "(default 12)")
+    p.set_defaults(func=_cmd_rank_finals)
 
     p = sub.add_parser("list", help="registered tasks and baselines")
     p.set_defaults(func=_cmd_list)

@@ -200,3 +200,134 @@ def rank_decisions(
         "n_points": n_points,
         "tie": TIE,
     }
+
+
+def _replay(env, prefix: list[int]) -> None:
+    """``env`` reset (seed 0) and stepped through ``prefix``."""
+    env.reset(seed=0)
+    for a in prefix:
+        env.step(a)
+
+
+def _right_walk(env, info: dict) -> tuple[list[int], dict] | None:
+    """Step ``env`` by the first right attach to the complete state: the attaches and
+    the last step's info (``info`` if none was needed); ``None`` if a state on the way
+    has no right attach."""
+    path: list[int] = []
+    while len(env.state.placed) < env.furniture.n_parts:
+        right = env.correct_actions()
+        if not len(right):
+            return None
+        path.append(int(right[0]))
+        info = env.step(path[-1])[4]
+    return path, info
+
+
+def rank_finals(
+    furniture: Sequence,
+    *,
+    wrong_per_step: int = 12,
+    reward: str = "oracle3d",
+    n_points: int = 2048,
+    reward_kwargs: dict | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> dict:
+    """How a reward ranks the right complete state among complete states gone wrong once.
+
+    :func:`rank_decisions` asks what greedy asks (is a right attach first among one
+    state's successors?). This asks what a return-maximizing policy asks: the
+    environment's reward is potential-based, so an episode's return telescopes to
+    ``(1 + bonus) phi(final) - phi(start)``, and with a discount near 1 the best
+    episode is the one that ends in the complete state of highest ``phi``. Per
+    furniture: one correct walk (the first right attach at each step); at each step up
+    to ``wrong_per_step`` of the wrong valid attaches (a seeded choice,
+    ``rng_for("rank-finals", furniture)``), each followed by the first right attach at
+    every later step to a complete state (a walk that meets a state with no right
+    attach is dropped); the distinct complete states reached are ranked by ``phi``
+    against the right one's.
+
+    Parameters
+    ----------
+    furniture : sequence of Furniture
+    wrong_per_step : int
+        Wrong attaches tried per step of the correct walk (>= 1).
+    reward, n_points, reward_kwargs
+        As :func:`rank_decisions` takes them.
+
+    Returns
+    -------
+    figures : dict
+        ``per_furniture``: id -> ``parts``, ``finals`` (distinct complete states with a
+        wrong connection reached), ``above`` (their share with ``phi`` at or above the
+        right complete state's; ``None`` without any), ``rank`` (1 + how many are
+        strictly above), ``margin`` (the right state's ``phi`` minus the best wrong
+        one's; > 0: first), ``median_wrong`` (wrong connections of a final); ``all``:
+        ``furniture`` (with finals), ``first`` (share of them whose right state is
+        first), ``mean_above``, ``median_margin``; and the settings.
+    """
+    # lazy: the environment (renderer, physics) only when an assembly task runs
+    from benchmark.envs import AssembleEnv
+
+    if wrong_per_step < 1:
+        raise ValueError(f"wrong_per_step must be >= 1, got {wrong_per_step}")
+    per: dict[str, dict] = {}
+    for f in furniture:
+        # walks take oracle3d, the cheapest reward; only the complete states are scored
+        walker = AssembleEnv(f, reward="oracle3d", n_points=16, observe=("graph",))
+        scorer = AssembleEnv(f, reward=reward, n_points=n_points, reward_kwargs=reward_kwargs,
+                             observe=("graph",))
+        rng = rng_for("rank-finals", f.id)
+        _, info = walker.reset(seed=0)
+        walked = _right_walk(walker, info)
+        if walked is None:  # no right attach somewhere along the way: nothing to rank
+            per[f.id] = {"parts": f.n_parts, "finals": 0, "above": None, "rank": None,
+                         "margin": None, "median_wrong": None}
+            walker.close()
+            scorer.close()
+            continue
+        path, target = walked[0], walker.state
+        finals: dict = {}
+        for t in range(len(path)):
+            _replay(walker, path[:t])
+            wrong = np.setdiff1d(walker.valid_actions(), walker.correct_actions())
+            pick = rng.choice(wrong, size=min(wrong_per_step, len(wrong)), replace=False) \
+                if len(wrong) else []
+            for w in pick:
+                _replay(walker, path[:t])
+                walked = _right_walk(walker, walker.step(int(w))[4])
+                if walked is not None and walker.state.key not in finals:
+                    finals[walker.state.key] = (walker.state, walked[1]["wrong_connections"])
+        walker.close()
+        scorer.reset(seed=0)
+        states = [target] + [s for s, _ in finals.values()]
+        phi = np.array([p for p, _ in scorer.rewarder.scores(states)], np.float64)
+        scorer.close()
+        wrong_phi = phi[1:]
+        per[f.id] = {
+            "parts": f.n_parts,
+            "finals": len(wrong_phi),
+            "above": round(float((wrong_phi >= phi[0]).mean()), 4) if len(wrong_phi) else None,
+            "rank": int(1 + (wrong_phi > phi[0]).sum()),
+            "margin": round(float(phi[0] - wrong_phi.max()), 4) if len(wrong_phi) else None,
+            "median_wrong": float(np.median([w for _, w in finals.values()])) if finals
+            else None,
+        }
+        if progress is not None:
+            progress(f.id)
+    ranked = [r for r in per.values() if r["finals"]]
+    return {
+        "all": {
+            "furniture": len(ranked),
+            "first": round(float(np.mean([r["margin"] > 0 for r in ranked])), 4) if ranked
+            else None,
+            "mean_above": round(float(np.mean([r["above"] for r in ranked])), 4) if ranked
+            else None,
+            "median_margin": round(float(np.median([r["margin"] for r in ranked])), 4)
+            if ranked else None,
+        },
+        "per_furniture": per,
+        "wrong_per_step": wrong_per_step,
+        "reward": reward,
+        "reward_kwargs": dict(reward_kwargs or {}),
+        "n_points": n_points,
+    }

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from benchmark.cli import main
-from benchmark.decision_ranks import rank_decisions, rank_step, summarize
+from benchmark.decision_ranks import rank_decisions, rank_finals, rank_step, summarize
 from benchmark.envs import AssembleEnv, load
 
 SHARED = Path(__file__).resolve().parents[2] / ".." / "shared" / "assets" / "ikea-furniture"
@@ -92,3 +92,38 @@ def test_rank_decisions_command(capsys):
     assert code == 0
     fig = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert fig["reward_kwargs"] == {"model": "random", "seed": 2}
+
+
+@needs_assets
+def test_rank_finals_puts_the_oracle_first_and_silhouette_below_ivars_turned_rail():
+    """The oracle ranks Ivar's right complete state above every complete state gone wrong
+    once; silhouette, which cannot see a rail turned by 270 degrees, ranks one above."""
+    ivar = [load("chair_ivar_0668", ASSETS)]
+    oracle = rank_finals(ivar, wrong_per_step=6)
+    r = oracle["per_furniture"]["chair_ivar_0668"]
+    assert r["finals"] > 10 and r["above"] == 0.0 and r["rank"] == 1 and r["margin"] > 0
+    assert r["median_wrong"] >= 1 and oracle["all"]["first"] == 1.0
+    sil = rank_finals(ivar, wrong_per_step=6, reward="learned2d",
+                      reward_kwargs={"model": "silhouette"})
+    s = sil["per_furniture"]["chair_ivar_0668"]
+    assert s["finals"] == r["finals"]  # the same walks: only the ranking differs
+    assert s["rank"] >= 2 and s["margin"] < 0 < s["above"] and sil["all"]["first"] == 0.0
+    assert rank_finals(ivar, wrong_per_step=6) == oracle  # seeded: the same figures
+    with pytest.raises(ValueError, match="wrong_per_step"):
+        rank_finals(ivar, wrong_per_step=0)
+
+
+@needs_assets
+def test_rank_finals_command(capsys):
+    code = main(["rank-finals", "--furniture", "chair_bernhard_0146", "--wrong-per-step",
+                 "3", "--assets", str(ASSETS), "--json"])
+    assert code == 0
+    out = capsys.readouterr().out.strip().splitlines()
+    fig = json.loads(out[-1])
+    r = fig["per_furniture"]["chair_bernhard_0146"]
+    assert r["parts"] == 3 and r["finals"] >= 1 and r["rank"] == 1
+    assert fig["wrong_per_step"] == 3 and fig["reward"] == "oracle3d"
+    with pytest.raises(SystemExit) as bad:  # argparse refuses it
+        main(["rank-finals", "--furniture", "chair_bernhard_0146", "--assets", str(ASSETS),
+              "--wrong-per-step", "0"])
+    assert bad.value.code == 2 and "--wrong-per-step" in capsys.readouterr().err
