@@ -9,7 +9,7 @@ written or read, not when the registry imports a baseline.
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import fields, replace
 from pathlib import Path
 from typing import ClassVar
 
@@ -64,7 +64,7 @@ class Checkpointed:
         self.seed, self.torch_seed = int(blob["seed"]), int(blob["torch_seed"])
         mine = {k: getattr(self.settings, k) for k in self.scoring_settings
                 if self.opts.get(k) is not None}
-        known = set(self.settings_type.__dataclass_fields__)
+        known = {f.name for f in fields(self.settings_type)}
         unknown = sorted(set(blob["settings"]) - known)
         if unknown:
             raise ConfigError(f"--checkpoint {path}: settings this code does not know "
