@@ -129,6 +129,19 @@ def _fmt(m: dict) -> str:
 
 
 # ----------------------------------------------------------------------- commands
+def _training_line(rec: dict) -> str | None:
+    """A conformity result's training throughput, for the console; ``None`` when it
+    records no training rate."""
+    rate = rec["timings"].get("train_pairs_per_s")
+    if rate is None:
+        return None
+    tr = rec.get("training") or {}
+    rss = tr.get("peak_rss_mb")  # only the baselines that measure it report it
+    return (f"    training: {rate:.1f} pairs/s on {rec['budget']['device']}, "
+            f"{(tr.get('throughput') or {}).get('train_pairs', '?')} pairs"
+            + ("" if rss is None else f", peak RSS {rss:.0f} MiB"))
+
+
 def _split_runs(args, console) -> tuple[list, list, list, list]:
     """Selected (conformity tasks, conformity baselines, assembly tasks, policies).
 
@@ -220,13 +233,9 @@ def _cmd_evaluate(args) -> int:
                 f"  {rec['task']} / {rec['baseline']} / seed {rec['seed']}: AUROC "
                 f"{_fmt(rec['metrics']['auroc'])}, hard {_fmt(hard)} "
                 f"({rec['timings']['total_s']:.1f} s)", soft_wrap=True)
-            rate = rec["timings"].get("train_pairs_per_s")
-            if rate is not None:
-                tr = rec.get("training") or {}
-                console.print(
-                    f"    training: {rate:.1f} pairs/s on {rec['budget']['device']}, "
-                    f"{(tr.get('throughput') or {}).get('train_pairs', '?')} pairs, "
-                    f"peak RSS {tr.get('peak_rss_mb', float('nan')):.0f} MiB", soft_wrap=True)
+            line = _training_line(rec)
+            if line is not None:
+                console.print(line, soft_wrap=True)
             if rec["baseline"] == "bias-probe" and (hard["value"] or 0) > BIAS_LIMIT:
                 log.warning("  warning: bias-probe reaches AUROC %.3f > %s on the hard tier of "
                             "%s: trivial cloud statistics still separate it",

@@ -79,3 +79,15 @@ def test_quiet_hides_diagnostics_but_not_results(synthetic_root, tmp_path, capsy
     assert io.err == "" and json.loads(io.out)["task"] == "conformity"  # the result stays
     assert main(["-v", *argv]) == 0
     assert "INFO: wrote " in capsys.readouterr().err
+
+
+def test_training_line_names_peak_memory_only_where_a_baseline_measured_it():
+    from benchmark.cli import _training_line
+
+    rec = {"timings": {"train_pairs_per_s": 812.34}, "budget": {"device": "cpu"},
+           "training": {"throughput": {"train_pairs": 4000}, "peak_rss_mb": 6800.4}}
+    assert _training_line(rec) == ("    training: 812.3 pairs/s on cpu, 4000 pairs, "
+                                   "peak RSS 6800 MiB")
+    del rec["training"]["peak_rss_mb"]
+    assert _training_line(rec) == "    training: 812.3 pairs/s on cpu, 4000 pairs"
+    assert _training_line({"timings": {}, "budget": {"device": "cpu"}}) is None
