@@ -3,12 +3,11 @@ sizes (:data:`SETTINGS`), seeds and thread counts."""
 
 from __future__ import annotations
 
-import os
 import resource
 import sys
 from dataclasses import asdict, dataclass
 
-from builder.errors import ConfigError
+from baselines.threads import torch_threads
 from builder.geometry import stable_seed
 
 THESIS_SEED = 8
@@ -138,25 +137,8 @@ def sub_seed(torch_seed: int, *purpose: object) -> int:
 
 
 def threads_of(settings: Settings) -> int:
-    """torch CPU threads: ``ASSEMBLY2D_TORCH_THREADS``, else the settings' count."""
-    env = os.environ.get("ASSEMBLY2D_TORCH_THREADS")
-    if env:
-        try:
-            n = int(env)
-        except ValueError:
-            raise ConfigError(f"ASSEMBLY2D_TORCH_THREADS={env!r}: expected an integer") from None
-        if n < 1:
-            raise ConfigError(f"ASSEMBLY2D_TORCH_THREADS={env!r}: expected >= 1")
-        return n
-    return settings.threads or cpu_cores()
-
-
-def cpu_cores() -> int:
-    """The cores this process may run on (the affinity mask where the OS has one)."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # macOS, Windows
-        return os.cpu_count() or 1
+    """torch CPU threads (:func:`baselines.threads.torch_threads` of the settings' count)."""
+    return torch_threads(settings.threads)
 
 
 def encoder_kwargs(encoder: str, settings: Settings) -> dict:

@@ -15,6 +15,7 @@ import numpy as np
 from baselines.checkpointed import Checkpointed
 from baselines.linedraw.splat import CHANNELS, splat
 from baselines.render_compare import UsdScenes
+from baselines.threads import torch_threads
 from benchmark.data import PairSet
 from benchmark.interfaces import Baseline
 from benchmark.progress import track
@@ -193,10 +194,7 @@ class LineDraw(Checkpointed, Baseline):
         # lazy: torch is heavy; only code that builds a model imports it
         import torch
 
-        # lazy: the settings' thread rule lives with viewmatch's
-        from baselines.viewmatch.baseline import threads_of
-
-        torch.set_num_threads(threads_of(self.settings))
+        torch.set_num_threads(torch_threads(self.settings.threads))
 
     def _examples(self, data, state_ids: list[str], split: str, what: str):
         """Surfel images and redrawn line masks of states, each at one random azimuth.

@@ -10,7 +10,6 @@ losses, the coarse-to-fine scoring, checkpoints); the listwise loss's pieces are
 
 from __future__ import annotations
 
-import os
 import sys
 import time
 from dataclasses import asdict, dataclass, replace
@@ -18,6 +17,7 @@ from dataclasses import asdict, dataclass, replace
 import numpy as np
 
 from baselines.checkpointed import Checkpointed
+from baselines.threads import torch_threads
 from baselines.viewmatch.ranking import (
     decision_members,
     decisions_or_none,
@@ -110,14 +110,8 @@ def torch_seed_of(seed: int) -> int:
 
 
 def threads_of(settings: Settings) -> int:
-    """torch threads: ``ASSEMBLY2D_TORCH_THREADS``, else the settings' count, at most the
-    cores this process may run on (``bench-env`` pins one)."""
-    env = os.environ.get("ASSEMBLY2D_TORCH_THREADS")
-    n = int(env) if env and env.isdigit() and int(env) > 0 else settings.threads
-    try:
-        return max(1, min(n, len(os.sched_getaffinity(0))))
-    except AttributeError:  # no sched_getaffinity (macOS)
-        return n
+    """torch threads (:func:`baselines.threads.torch_threads` of the settings' count)."""
+    return torch_threads(settings.threads)
 
 
 def _auroc(labels: np.ndarray, scores: np.ndarray) -> float | None:
