@@ -13,10 +13,9 @@ the drawing is constant, and the graph holds every placed part's pose.
 Like AssembleRL it trains on the furniture it is evaluated on (the action list is the
 furniture's own). Training steps per budget: :data:`TIMESTEPS` (option ``timesteps``
 overrides it, option ``ent_coef`` the entropy bonus, option ``gamma`` the discount);
-evaluation is deterministic (the
-most likely valid action). Training shows SB3's progress bar (tqdm + rich) on a terminal,
-and logs a line at every tenth of the steps when standard error is not one (a log
-file: the bar draws nothing there); the trained
+evaluation is deterministic (the most likely valid action). Training shows SB3's
+progress bar (tqdm + rich) on a terminal, and logs a line at every tenth of the steps
+when standard error is not one (a log file: the bar draws nothing there); the trained
 policy is saved with ``model.save`` (:meth:`_PPO.save`, the harness
 writes ``<results>/models/<task>__<policy>__seed<k>/<furniture>.zip``) and reloaded
 instead of training with ``--checkpoint`` (:meth:`_PPO.load`, ``MaskablePPO.load``).
