@@ -267,15 +267,14 @@ def rank_finals(
     """
     # lazy: the environment (renderer, physics) only when an assembly task runs
     from benchmark.envs import AssembleEnv
+    from benchmark.own_states import walker_env
 
     if wrong_per_step < 1:
         raise ValueError(f"wrong_per_step must be >= 1, got {wrong_per_step}")
     per: dict[str, dict] = {}
     for f in furniture:
-        # walks take oracle3d, the cheapest reward; only the complete states are scored
-        walker = AssembleEnv(f, reward="oracle3d", n_points=16, observe=("graph",))
-        scorer = AssembleEnv(f, reward=reward, n_points=n_points, reward_kwargs=reward_kwargs,
-                             observe=("graph",))
+        # walks take the states walker (oracle3d, unread); only complete states are scored
+        walker = walker_env(f)
         rng = rng_for("rank-finals", f.id)
         _, info = walker.reset(seed=0)
         walked = _right_walk(walker, info)
@@ -283,7 +282,6 @@ def rank_finals(
             per[f.id] = {"parts": f.n_parts, "finals": 0, "above": None, "rank": None,
                          "margin": None, "median_wrong": None}
             walker.close()
-            scorer.close()
             continue
         path, target = walked[0], walker.state
         finals: dict = {}
@@ -298,6 +296,8 @@ def rank_finals(
                 if walked is not None and walker.state.key not in finals:
                     finals[walker.state.key] = (walker.state, walked[1]["wrong_connections"])
         walker.close()
+        scorer = AssembleEnv(f, reward=reward, n_points=n_points, reward_kwargs=reward_kwargs,
+                             observe=("graph",), max_parts=walker.max_parts)
         scorer.reset(seed=0)
         states = [target] + [s for s, _ in finals.values()]
         phi = np.array([p for p, _ in scorer.rewarder.scores(states)], np.float64)

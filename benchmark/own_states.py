@@ -51,9 +51,10 @@ from builder.schema import N_POINTS
 ROLLOUTS = 1000
 
 
-def _walker(f):
-    """The environment that collects ``f``'s states: graph observations only, sized to
-    the furniture (generated furniture can exceed the default 16 parts)."""
+def walker_env(f):
+    """An environment to walk ``f``'s states in: graph observations only, sized to the
+    furniture (generated furniture can exceed the default 16 parts); its reward, the
+    cheap ``oracle3d``, goes unread."""
     # lazy: the environment (renderer, physics) only when states are collected
     from benchmark.envs import AssembleEnv
 
@@ -68,7 +69,7 @@ def reachable_states(f, *, episodes: int = ROLLOUTS) -> list:
     list of builder.states.AssemblyState
         Distinct by id; the seed-only start state included.
     """
-    env = _walker(f)
+    env = walker_env(f)
     found: dict[str, object] = {}
 
     def walk(path: list[int]) -> None:
@@ -126,7 +127,7 @@ def decision_walk(f, *, paths: int = DECISION_PATHS) -> tuple[list, list[dict]]:
         environment's action order; equal geometry repeats an id) and ``right``
         (``bool`` per successor: correct so far). Greedy picks one of ``successors``.
     """
-    env = _walker(f)
+    env = walker_env(f)
     rng = rng_for("decision-states", f.id)
     found: dict[str, object] = {}
     decisions: list[dict] = []

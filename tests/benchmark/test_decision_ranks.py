@@ -127,3 +127,12 @@ def test_rank_finals_command(capsys):
         main(["rank-finals", "--furniture", "chair_bernhard_0146", "--assets", str(ASSETS),
               "--wrong-per-step", "0"])
     assert bad.value.code == 2 and "--wrong-per-step" in capsys.readouterr().err
+
+
+def test_rank_finals_walks_furniture_beyond_the_default_16_parts():
+    """Generated furniture can have more parts than the environment's default padding;
+    the walk and the scoring are sized to the furniture (procedural: no assets)."""
+    big = load("chair_proc_0080", None, 2)  # version 2's seed: 18 parts
+    assert big.n_parts > 16
+    r = rank_finals([big], wrong_per_step=1)["per_furniture"]["chair_proc_0080"]
+    assert r["parts"] == big.n_parts and r["finals"] >= 1 and r["rank"] == 1
