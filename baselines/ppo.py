@@ -83,10 +83,7 @@ class _PPO(Policy):
         ent = self.check_float_option("ent_coef")
         if ent is not None:
             self.ent_coef = ent  # the instance's, over the class default
-        gamma = self.check_float_option("gamma")
-        if gamma is not None and gamma > 1.0:
-            raise ConfigError(f"{self.name}: gamma={self.opts['gamma']!r}: expected a number "
-                              "in [0, 1]")
+        gamma = self.check_float_option("gamma", at_most=1.0)
         if gamma is not None:
             self.gamma = gamma
 

@@ -89,9 +89,11 @@ class Options:
                 raise ConfigError(f"{self.name}: {name}={v!r}: expected an integer >= 1")
 
     def check_float_option(self, name: str, low: float = 0.0, *, strict: bool = False,
-                           below: float = float("inf")) -> float | None:
+                           below: float = float("inf"),
+                           at_most: float | None = None) -> float | None:
         """Option ``name`` as a finite float ``>= low`` (``> low`` if ``strict``) and
-        ``< below``, or ``None`` when not given; refuses any other value."""
+        ``< below`` (``<= at_most`` when given), or ``None`` when not given; refuses any
+        other value."""
         v = self.opts.get(name)
         if v is None:
             return None
@@ -100,8 +102,10 @@ class Options:
         except ValueError:
             x = float("nan")
         # below is at most inf, so x < below also refuses inf (and nan fails every test)
-        if not ((x > low if strict else x >= low) and x < below):
-            bound = "" if below == float("inf") else f" and < {below:g}"
+        high = x < below if at_most is None else x <= at_most
+        if not ((x > low if strict else x >= low) and high):
+            bound = (f" and <= {at_most:g}" if at_most is not None
+                     else "" if below == float("inf") else f" and < {below:g}")
             raise ConfigError(f"{self.name}: {name}={v!r}: expected a number "
                               f"{'>' if strict else '>='} {low:g}{bound}")
         return x

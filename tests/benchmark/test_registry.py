@@ -110,6 +110,11 @@ def test_float_option_and_epochs_come_from_options_or_the_budget():
     assert _Opts(options={"rate": "0.99"}).check_float_option("rate", below=1.0) == 0.99
     with pytest.raises(Assembly2DError, match=r"opts: rate='1': expected a number >= 0 and < 1"):
         _Opts(options={"rate": "1"}).check_float_option("rate", below=1.0)
+    assert _Opts(options={"rate": "1"}).check_float_option("rate", at_most=1.0) == 1.0
+    for bad in ("1.5", "inf"):
+        with pytest.raises(Assembly2DError,
+                           match=rf"opts: rate='{bad}': expected a number >= 0 and <= 1"):
+            _Opts(options={"rate": bad}).check_float_option("rate", at_most=1.0)
     cpu = get_budget("cpu")
     assert _Opts(budget=cpu).epochs == cpu.epochs
     assert _Opts(budget=cpu, options={"epochs": "7"}).epochs == 7 != cpu.epochs
